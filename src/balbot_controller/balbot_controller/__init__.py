@@ -1,0 +1,1 @@
+"""balbot_controller: LQR design (python-control) and the balance controller node."""

@@ -1,0 +1,1 @@
+"""Two-state Kalman tilt and gyro-bias estimator (filterpy) forming the full balance state."""

@@ -1,0 +1,1 @@
+"""Simulated twin: integrates the nonlinear equations of motion and publishes the same sensor topics as the robot."""
