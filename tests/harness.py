@@ -1,0 +1,142 @@
+"""Start balbot nodes as separate OS processes and observe them over DDS.
+
+Tests use :class:`NodeProcess` to run a node exactly as a user would without
+ros2cli (``python -m <pkg>.<module> --ros-args ...``) and :class:`Probe`, an
+rclpy node in the test process, to publish, subscribe and call services.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOT_PARAMS = ROOT / 'config' / 'balbot.yaml'
+
+
+class NodeProcess:
+    """One node in its own process; stops it with SIGINT like Ctrl-C does."""
+
+    def __init__(self, module, name=None, params=None, remaps=None, params_file=ROBOT_PARAMS, log_dir=None):
+        self.module = module
+        command = [sys.executable, '-m', module, '--ros-args']
+        if params_file is not None:
+            command += ['--params-file', str(params_file)]
+        if name:
+            command += ['-r', f'__node:={name}']
+        for key, value in (params or {}).items():
+            command += ['-p', f'{key}:={_param_text(value)}']
+        for source, target in (remaps or {}).items():
+            command += ['-r', f'{source}:={target}']
+        log_dir = Path(log_dir or os.environ.get('BALBOT_TEST_LOGS', '/tmp/balbot-test-logs'))
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_path = log_dir / f'{name or module.rsplit(".", 1)[-1]}-{time.monotonic_ns()}.log'
+        self._log = open(self.log_path, 'w')
+        self.process = subprocess.Popen(command, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self):
+        return self.process.poll() is None
+
+    def stop(self, sig=signal.SIGINT, timeout=10.0):
+        """Signal the node and wait; returns its exit code."""
+        if self.alive():
+            self.process.send_signal(sig)
+            try:
+                self.process.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+        return self.process.returncode
+
+    def kill(self):
+        """SIGKILL: the node gets no chance to clean up."""
+        self.process.kill()
+        self.process.wait()
+        self._log.close()
+
+    def output(self):
+        self._log.flush()
+        return self.log_path.read_text()
+
+
+def _param_text(value):
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_param_text(v) for v in value) + ']'
+    return str(value)
+
+
+class Probe:
+    """A test-side rclpy node spun in a background thread."""
+
+    def __init__(self, name='test_probe'):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        if not rclpy.ok():
+            rclpy.init()
+        self.node = rclpy.create_node(f'{name}_{os.getpid()}')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self.messages = {}
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self._running and self.rclpy.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def subscribe(self, topic, message_type, qos=None):
+        """Collect ``(receive_time, message)`` for ``topic`` in :attr:`messages`."""
+        from rclpy.qos import qos_profile_sensor_data
+
+        self.messages[topic] = []
+
+        def collect(message):
+            with self.lock:
+                self.messages[topic].append((time.monotonic(), message))
+
+        self.node.create_subscription(message_type, topic, collect, qos or qos_profile_sensor_data)
+
+    def received(self, topic):
+        with self.lock:
+            return list(self.messages[topic])
+
+    def clear(self, topic):
+        with self.lock:
+            self.messages[topic].clear()
+
+    def wait_for(self, topic, count=1, timeout=20.0):
+        """Wait until ``count`` messages arrived on ``topic``; returns them."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            messages = self.received(topic)
+            if len(messages) >= count:
+                return messages
+            time.sleep(0.02)
+        raise TimeoutError(f'{len(self.received(topic))}/{count} messages on {topic} within {timeout} s')
+
+    def call(self, service_type, name, request, timeout=20.0):
+        client = self.node.create_client(service_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f'service {name} not available')
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if not future.done():
+            raise TimeoutError(f'service {name} did not answer')
+        return future.result()
+
+    def close(self):
+        self._running = False
+        self._thread.join(timeout=2.0)
+        self.node.destroy_node()
