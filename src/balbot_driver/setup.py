@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='balbot maintainers',
     maintainer_email='maintainers@balbot.dev',
-    description='Hardware drivers: MPU-6050 IMU over I2C (smbus2), wheel encoders and the Pololu Qik 2s9v1 over serial (pyserial).',
+    description=(
+        'Hardware drivers: MPU-6050 IMU over I2C (smbus2), wheel encoders and the Pololu Qik 2s9v1 '
+        'over serial (pyserial).'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

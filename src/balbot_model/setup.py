@@ -18,7 +18,10 @@ setup(
     package_data={package_name: ['parameter_sets/*.yaml']},
     maintainer='balbot maintainers',
     maintainer_email='maintainers@balbot.dev',
-    description='Parameters, nonlinear equations of motion, linearization and motor model of the balbot two-wheeled inverted pendulum (no rclpy).',
+    description=(
+        'Parameters, nonlinear equations of motion, linearization and motor model of the balbot '
+        'two-wheeled inverted pendulum (no rclpy).'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

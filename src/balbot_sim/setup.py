@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer='balbot maintainers',
     maintainer_email='maintainers@balbot.dev',
-    description='Simulated twin: integrates the nonlinear equations of motion and publishes the same sensor topics as the robot.',
+    description=(
+        'Simulated twin: integrates the nonlinear equations of motion and publishes the same sensor '
+        'topics as the robot.'
+    ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -28,7 +28,11 @@ class MotorSizing:
     motor_power: float
 
 
-def size_motor(mass=0.5, com_height=0.08, max_tilt=math.radians(5.0), speed=400 * RPM,
+PAPER_MAX_TILT = math.radians(5.0)  # §2.1, θ_max
+PAPER_SPEED = 400 * RPM  # §2.1, "normal RC toy car speed"
+
+
+def size_motor(mass=0.5, com_height=0.08, max_tilt=PAPER_MAX_TILT, speed=PAPER_SPEED,
                gravity=9.8, gear_efficiency=0.8, motors=2):
     """Eq. 1-3 with the paper's design targets as defaults.
 

@@ -1,0 +1,47 @@
+"""The colcon workspace: six ament_python packages that ros2 run can find."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from catkin_pkg.package import parse_package
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ['balbot_analysis', 'balbot_controller', 'balbot_driver', 'balbot_estimator', 'balbot_model', 'balbot_sim']
+
+
+def test_colcon_sees_six_ament_python_packages():
+    listing = subprocess.run(['colcon', 'list'], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    found = {line.split()[0]: line.split()[-1] for line in listing.splitlines()}
+    assert found == {name: '(ros.ament_python)' for name in PACKAGES}
+
+
+@pytest.mark.parametrize('name', PACKAGES)
+def test_manifest_is_format3_with_a_valid_maintainer(name):
+    package = parse_package(ROOT / 'src' / name / 'package.xml')
+    assert package.package_format == 3
+    assert package.get_build_type() == 'ament_python'
+    assert all('@' in m.email for m in package.maintainers)
+
+
+@pytest.mark.parametrize('name', PACKAGES)
+def test_package_is_in_the_ament_index(name):
+    prefix = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]).parent
+    marker = prefix / name / 'share' / 'ament_index' / 'resource_index' / 'packages' / name
+    assert marker.exists()
+
+
+def test_design_report_command_prints_table3(tmp_path):
+    prefix = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]).parent
+    script = prefix / 'balbot_controller' / 'lib' / 'balbot_controller' / 'design_report'
+    figure = tmp_path / 'fig12.png'
+    result = subprocess.run([str(script), '--figure', str(figure)], capture_output=True, text=True, check=True)
+    assert '[  1.0000   57.4808   -0.1385    7.7517]' in result.stdout
+    assert '[  1.0000   21.5065   -0.2366    1.8944]' in result.stdout
+    assert 'rank Cont = 4, rank O = 4' in result.stdout
+    assert figure.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    module = subprocess.run([sys.executable, '-m', 'balbot_controller.design_report', '--figure', str(figure)],
+                            capture_output=True, text=True, check=True)
+    assert module.stdout == result.stdout
