@@ -18,6 +18,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'recorder_node = balbot_analysis.recorder_node:main',
+            'analyze = balbot_analysis.analyze:main',
+            'calibrate = balbot_analysis.calibrate:main',
+            'recover = balbot_analysis.recover:main',
         ],
     },
 )

@@ -1,0 +1,170 @@
+"""recorder_node: record balbot topics to a rosbag2 bag without ros2cli.
+
+For pip-only installs, where ``ros2 bag record`` does not exist. Raw CDR in,
+raw CDR out: messages are never deserialized. Topic selection, QoS matching
+and the bag live in :mod:`balbot_analysis.recording`; this node only talks
+to the graph.
+
+Parameters (all read-only after start):
+
+- ``output`` (string): bag directory to create; empty gives
+  ``balbot_YYYY_MM_DD-HH_MM_SS`` in the working directory. An existing path
+  is an error; nothing is overwritten.
+- ``storage`` (string): ``mcap`` (default) or ``sqlite3``.
+- ``topics`` (string array): topics to record, relative to the node's
+  namespace; default the balbot interface.
+- ``all_topics`` (bool): record every topic instead.
+- ``discovery_period`` [s]: how often to look for new topics (default 1.0).
+- ``flush_period`` [s]: how often to push data to disk (default 1.0); a
+  killed recorder loses at most this much.
+
+SIGINT or SIGTERM closes the bag (summary and ``metadata.yaml``).
+"""
+
+import importlib
+import sys
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from std_msgs.msg import Header
+
+from balbot_analysis.bag_io import BagError, qos_profile
+from balbot_analysis.recording import BALBOT_TOPICS, Recording, check_period, default_output_path, subscription_policy
+from balbot_model.health import to_diagnostic_status
+
+#: Subscription history depth: room for bursts while the bag writes [messages].
+QUEUE_DEPTH = 100
+
+
+class RecorderNode(Node):
+    def __init__(self):
+        super().__init__('recorder')
+        read_only = ParameterDescriptor(read_only=True)
+        self.declare_parameter('output', '', read_only)
+        self.declare_parameter('storage', 'mcap', read_only)
+        self.declare_parameter('topics', list(BALBOT_TOPICS), read_only)
+        self.declare_parameter('all_topics', False, read_only)
+        self.declare_parameter('discovery_period', 1.0, read_only)
+        self.declare_parameter('flush_period', 1.0, read_only)
+        discovery_period = check_period('discovery_period', self.get_parameter('discovery_period').value)
+        flush_period = check_period('flush_period', self.get_parameter('flush_period').value)
+        output = self.get_parameter('output').value or default_output_path()
+        self.recording = Recording(
+            output,
+            storage=self.get_parameter('storage').value,
+            topics=self.get_parameter('topics').value,
+            all_topics=self.get_parameter('all_topics').value,
+            namespace=self.get_namespace(),
+        )
+        self.get_logger().info(f'recording to {output} ({self.recording.writer.storage})')
+        self.diagnostics = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_timer(discovery_period, self.discover_topics)
+        self.create_timer(flush_period, self.recording.flush)
+        self.create_timer(1.0, self.publish_diagnostics)
+        self.discover_topics()
+
+    def discover_topics(self):
+        for topic, types in self.get_topic_names_and_types():
+            if not self.recording.consider(topic, types):
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue  # only subscribers so far: wait for a publisher to match its QoS
+            message_class = self.message_class(types[0])
+            if message_class is None:
+                continue
+            offered = [p.qos_profile for p in publishers]
+            self.recording.start(topic, types[0], [_as_bag_qos(q) for q in offered])
+            self.create_subscription(
+                message_class, topic, self.writer_for(topic), self.subscription_qos(offered), raw=True
+            )
+            self.get_logger().info(f'recording {topic} ({types[0]})')
+
+    def message_class(self, msgtype):
+        package, kind, name = msgtype.split('/')
+        try:
+            return getattr(importlib.import_module(f'{package}.{kind}'), name)
+        except (ImportError, AttributeError):
+            self.recording.health.reject('type_not_importable')
+            return None
+
+    @staticmethod
+    def subscription_qos(offered):
+        reliability, durability = subscription_policy(
+            [(_policy_name(q.reliability), _policy_name(q.durability)) for q in offered]
+        )
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=QUEUE_DEPTH,
+            reliability=ReliabilityPolicy[reliability.upper()],
+            durability=DurabilityPolicy[durability.upper()],
+        )
+
+    def writer_for(self, topic):
+        def write(raw):
+            self.recording.write(topic, self.get_clock().now().nanoseconds, raw)
+
+        return write
+
+    def publish_diagnostics(self):
+        status = to_diagnostic_status(self.recording.health, f'{self.get_name()}: recorder', 'bag')
+        self.diagnostics.publish(DiagnosticArray(header=_header(self), status=[status]))
+
+    def close(self):
+        self.recording.close()
+        self.get_logger().info(f'closed bag {self.recording.writer.path}')
+
+
+def _policy_name(policy):
+    return policy.name.lower()
+
+
+def _as_bag_qos(profile):
+    """The publisher's offered QoS, as ``ros2 bag record`` stores it."""
+    return qos_profile(
+        reliability=_policy_name(ReliabilityPolicy(profile.reliability)),
+        durability=_policy_name(DurabilityPolicy(profile.durability)),
+        history=_policy_name(HistoryPolicy(profile.history)),
+        depth=profile.depth,
+        deadline_ns=profile.deadline.nanoseconds,
+        lifespan_ns=profile.lifespan.nanoseconds,
+        liveliness=_policy_name(LivelinessPolicy(profile.liveliness)),
+        lease_ns=profile.liveliness_lease_duration.nanoseconds,
+    )
+
+
+def _header(node):
+    return Header(stamp=node.get_clock().now().to_msg())
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = RecorderNode()
+    except (BagError, ValueError) as error:
+        print(f'recorder_node: {error}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""What the recorder records, and how it subscribes (no rclpy).
+
+The recorder node asks the graph for topics every ``discovery_period`` and
+hands what it finds to a :class:`Recording`, which decides, once per topic,
+whether to record it and with which subscription QoS, and writes the raw
+messages to a :class:`~balbot_analysis.bag_io.BagWriter`.
+
+Log time is the receive time on the recorder's clock, as ``ros2 bag record``
+does; the header stamps stay inside the messages, so an analysis can use
+either (sensor-to-torque latency is the log time of ``wheel_torque`` minus
+its header stamp).
+"""
+
+import math
+from datetime import datetime
+
+from balbot_analysis.bag_io import TYPESTORE, BagWriter, resolve
+from balbot_model.health import Health
+
+#: The balbot interface (README): recorded by default.
+BALBOT_TOPICS = ('imu/data_raw', 'joint_states', 'state', 'imu/data', 'wheel_torque', 'sim/state', 'diagnostics')
+
+
+def default_output_path(now=None):
+    """``balbot_YYYY_MM_DD-HH_MM_SS``, in the style of ``ros2 bag record``."""
+    return (now or datetime.now()).strftime('balbot_%Y_%m_%d-%H_%M_%S')
+
+
+def subscription_policy(offered):
+    """(reliability, durability) to subscribe with, given the publishers' offers.
+
+    As ``ros2 bag record`` does: reliable only when every publisher is
+    reliable (a reliable subscriber gets nothing from a best-effort
+    publisher), transient-local only when every publisher is; otherwise best
+    effort and volatile, which match any publisher.
+
+    :param offered: ``[(reliability, durability), ...]`` per publisher, rclpy
+        policy names in lower case.
+    """
+    if not offered:
+        raise ValueError('no publishers to match')
+    reliability = 'reliable' if all(r == 'reliable' for r, _ in offered) else 'best_effort'
+    durability = 'transient_local' if all(d == 'transient_local' for _, d in offered) else 'volatile'
+    return reliability, durability
+
+
+def check_period(name, value):
+    """A timer period [s] must be finite and positive."""
+    if not (isinstance(value, float | int) and math.isfinite(value) and value > 0.0):
+        raise ValueError(f'{name} must be a finite number of seconds > 0, got {value!r}')
+    return float(value)
+
+
+class Recording:
+    """Topic bookkeeping of one recording into one bag.
+
+    :param path: bag directory to create (must not exist).
+    :param storage: ``'mcap'`` or ``'sqlite3'``.
+    :param topics: names to record, relative to ``namespace``; ignored when
+        ``all_topics``.
+    :param all_topics: record every topic with a known type.
+    :param namespace: the recorder's namespace, to resolve ``topics``.
+    """
+
+    def __init__(self, path, storage='mcap', topics=BALBOT_TOPICS, all_topics=False, namespace='/'):
+        self.writer = BagWriter(path, storage)
+        self.wanted = {resolve(t, namespace) for t in topics}
+        self.all_topics = all_topics
+        self.health = Health()
+        self.skipped = {}
+
+    def wants(self, topic):
+        return self.all_topics or topic in self.wanted
+
+    def consider(self, topic, types):
+        """Whether to start recording ``topic`` (types as the graph reports them).
+
+        A topic is judged once: one with several types, or a type outside
+        the Jazzy typestore, is skipped and counted in :attr:`health`.
+        """
+        if self.writer.has_topic(topic) or topic in self.skipped or not self.wants(topic):
+            return False
+        if len(types) != 1:
+            return self._skip(topic, 'several_types', f'{len(types)} types: {", ".join(types)}')
+        if types[0] not in TYPESTORE.types:
+            return self._skip(topic, 'unknown_type', f'type {types[0]} not in the Jazzy typestore')
+        return True
+
+    def start(self, topic, msgtype, offered_qos_profiles):
+        self.writer.add_topic(topic, msgtype, offered_qos_profiles)
+        self.health.record(f'messages{topic}', 0)
+
+    def write(self, topic, log_time_ns, raw):
+        self.writer.write(topic, log_time_ns, raw)
+
+    def flush(self):
+        self.writer.flush()
+        for topic, count in self.writer.counts.items():
+            self.health.record(f'messages{topic}', count)
+
+    def close(self):
+        self.writer.close()
+
+    def _skip(self, topic, reason, detail):
+        self.skipped[topic] = detail
+        self.health.reject(reason)
+        return False
