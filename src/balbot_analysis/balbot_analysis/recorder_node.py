@@ -122,7 +122,8 @@ class RecorderNode(Node):
 
     def close(self):
         self.recording.close()
-        self.get_logger().info(f'closed bag {self.recording.writer.path}')
+        # The context may be shut down already (SIGINT/SIGTERM): log without rosout.
+        rclpy.logging.get_logger('balbot_analysis.recorder').info(f'closed bag {self.recording.writer.path}')
 
 
 def _policy_name(policy):

@@ -1,0 +1,166 @@
+"""recorder_node as a separate process: what the probe publishes is what the bag holds."""
+
+import signal
+import time
+
+import pytest
+import yaml
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import Imu, JointState
+
+from balbot_analysis.bag_io import read_bag, recover
+
+RECORDER = 'balbot_analysis.recorder_node'
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def known_imu(i):
+    message = Imu()
+    message.header.stamp.sec, message.header.stamp.nanosec = 1000 + i, 1000 * i
+    message.header.frame_id = 'imu_link'
+    message.angular_velocity.y = 0.001 * i
+    message.linear_acceleration.z = 9.81 + 1e-6 * i
+    message.orientation_covariance[0] = -1.0
+    message.angular_velocity_covariance[4] = float(i)
+    return message
+
+
+def wait_until(condition, timeout=20.0, what='condition'):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    raise TimeoutError(f'{what} not met within {timeout} s')
+
+
+def publish_known(probe, topic, count, qos=RELIABLE, period=0.002):
+    publisher = probe.node.create_publisher(Imu, topic, qos)
+    wait_until(lambda: publisher.get_subscription_count() >= 1, what=f'recorder subscribed to {topic}')
+    for i in range(count):
+        publisher.publish(known_imu(i))
+        time.sleep(period)
+    return publisher
+
+
+def start_recorder(nodes, output, **params):
+    return nodes(RECORDER, params={'output': str(output), **params})
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_bag_reads_back_with_rosbags_all_messages_intact(nodes, probe, tmp_path, storage):
+    output = tmp_path / 'bag'
+    recorder = start_recorder(nodes, output, storage=storage, discovery_period=0.2)
+    publisher = publish_known(probe, 'imu/data_raw', 300)
+    type_hash = str(probe.node.get_publishers_info_by_topic('/imu/data_raw')[0].topic_type_hash)
+    time.sleep(0.5)
+    assert recorder.stop(signal.SIGINT) == 0, recorder.output()
+    probe.node.destroy_publisher(publisher)
+
+    with AnyReader([output]) as reader:
+        connections = [c for c in reader.connections if c.topic == '/imu/data_raw']
+        assert len(connections) == 1 and connections[0].msgtype == 'sensor_msgs/msg/Imu'
+        messages = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=connections)]
+    assert len(messages) == 300
+    for i, message in enumerate(messages):
+        expected = known_imu(i)
+        assert (message.header.stamp.sec, message.header.stamp.nanosec) == (1000 + i, 1000 * i)
+        assert message.header.frame_id == 'imu_link'
+        assert message.angular_velocity.y == expected.angular_velocity.y
+        assert message.linear_acceleration.z == expected.linear_acceleration.z
+        assert list(message.orientation_covariance) == list(expected.orientation_covariance)
+        assert list(message.angular_velocity_covariance) == list(expected.angular_velocity_covariance)
+
+    # What ros2 bag info/play, Foxglove and PlotJuggler read: cdr, the publisher's QoS, Jazzy's type hash.
+    metadata = yaml.safe_load((output / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert metadata['storage_identifier'] == storage and metadata['version'] == 9
+    assert isinstance(metadata['custom_data'], dict)
+    topics = {t['topic_metadata']['name']: t for t in metadata['topics_with_message_count']}
+    imu = topics['/imu/data_raw']
+    assert imu['message_count'] == 300
+    assert imu['topic_metadata']['serialization_format'] == 'cdr'
+    assert imu['topic_metadata']['type_description_hash'] == type_hash
+    (offered,) = imu['topic_metadata']['offered_qos_profiles']
+    assert offered['reliability'] == 'reliable' and offered['durability'] == 'volatile'
+    assert all(t['topic_metadata']['offered_qos_profiles'] for t in topics.values())
+
+
+def test_topics_that_appear_later_are_recorded_best_effort_too(nodes, probe, tmp_path):
+    output = tmp_path / 'bag'
+    recorder = start_recorder(nodes, output, discovery_period=0.2)
+    time.sleep(2.0)  # the recorder has looked at the graph several times before joint_states exists
+    joints = probe.node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
+    wait_until(lambda: joints.get_subscription_count() >= 1, what='recorder subscribed to joint_states')
+    for i in range(50):
+        joints.publish(JointState(name=['left_wheel_joint', 'right_wheel_joint'], position=[0.01 * i, -0.01 * i]))
+        time.sleep(0.005)
+    time.sleep(0.5)
+    assert recorder.stop(signal.SIGTERM) == 0, recorder.output()
+    bag = read_bag(output)
+    assert bag.closed_cleanly
+    received = bag.topics['/joint_states'].messages
+    # Best effort over localhost loses nothing at this rate; allow a stray drop, never a wrong value.
+    assert len(received) >= 45
+    assert all(m.position[0] == pytest.approx(-m.position[1]) for m in received)
+    assert bag.topics['/joint_states'].offered_qos_profiles[0].reliability.name == 'BEST_EFFORT'
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_killed_recorder_bag_reads_back_up_to_the_last_flush(nodes, probe, tmp_path, storage):
+    output = tmp_path / 'bag'
+    recorder = start_recorder(nodes, output, storage=storage, flush_period=0.2, discovery_period=0.2)
+    publish_known(probe, 'imu/data_raw', 400, period=0.005)
+    time.sleep(1.0)  # several flush periods after the last message
+    recorder.kill()
+    assert not (output / 'metadata.yaml').exists()
+
+    bag = read_bag(output)
+    assert not bag.closed_cleanly
+    messages = bag.topics['/imu/data_raw'].messages
+    assert len(messages) == 400
+    assert [m.header.stamp.sec for m in messages] == [1000 + i for i in range(400)]
+
+    repaired = tmp_path / 'repaired'
+    assert recover(output, repaired) == bag.message_count
+    with AnyReader([repaired]) as reader:
+        assert sum(c.msgcount for c in reader.connections if c.topic == '/imu/data_raw') == 400
+
+
+def test_killed_mid_stream_keeps_a_clean_prefix(nodes, probe, tmp_path):
+    output = tmp_path / 'bag'
+    recorder = start_recorder(nodes, output, flush_period=0.1, discovery_period=0.2)
+    publisher = probe.node.create_publisher(Imu, 'imu/data_raw', RELIABLE)
+    wait_until(lambda: publisher.get_subscription_count() >= 1, what='recorder subscribed')
+    for i in range(600):
+        publisher.publish(known_imu(i))
+        if i == 400:
+            recorder.kill()  # while messages are still arriving
+        time.sleep(0.002)
+    messages = read_bag(output).topics['/imu/data_raw'].messages
+    assert 0 < len(messages) <= 401
+    assert [m.header.stamp.sec for m in messages] == [1000 + i for i in range(len(messages))]
+
+
+def test_existing_output_is_refused_and_left_alone(nodes, tmp_path):
+    output = tmp_path / 'bag'
+    output.mkdir()
+    (output / 'precious.txt').write_text('keep me')
+    recorder = start_recorder(nodes, output)
+    recorder.process.wait(timeout=20)
+    assert recorder.process.returncode == 1
+    assert 'exists already' in recorder.output() and str(output) in recorder.output()
+    assert sorted(p.name for p in output.iterdir()) == ['precious.txt']
+    assert (output / 'precious.txt').read_text() == 'keep me'
+
+
+@pytest.mark.parametrize(
+    ('params', 'message'),
+    [({'storage': 'rosbag1'}, 'storage must be one of'), ({'flush_period': -1.0}, 'flush_period must be')],
+)
+def test_bad_parameters_are_refused_at_start(nodes, tmp_path, params, message):
+    recorder = start_recorder(nodes, tmp_path / 'bag', **params)
+    recorder.process.wait(timeout=20)
+    assert recorder.process.returncode == 1
+    assert message in recorder.output()
+    assert not (tmp_path / 'bag').exists()
