@@ -216,6 +216,9 @@ def read_bag(path, topics=None, namespace='/'):
         source, storage, closed = _readable_source(path, stack)
         try:
             with AnyReader([source], default_typestore=TYPESTORE) as reader:
+                available = sorted({c.topic for c in reader.connections})
+                if wanted is not None and not wanted & set(available):
+                    raise BagError(f'{path}: missing topic {sorted(wanted)}; the bag has {available or "no topics"}')
                 connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
                 collected = {}
                 for connection in connections:
@@ -241,7 +244,7 @@ def read_bag(path, topics=None, namespace='/'):
     bag = Bag(path=path, storage=storage, closed_cleanly=closed, topics=data)
     if bag.message_count == 0:
         what = 'holds no messages' if wanted is None else f'holds no messages on {sorted(wanted)}'
-        raise BagError(f'{path}: the bag {what} (topics in it: {sorted(data) or "none"})')
+        raise BagError(f'{path}: the bag {what} (topics: {available or "none"})')
     return bag
 
 
@@ -251,6 +254,8 @@ def recover(path, output):
     Like ``ros2 bag reindex``, for a recording whose recorder was killed:
     everything up to its last flush is kept, with topic types and QoS.
     """
+    if Path(output).exists():
+        raise BagError(f'{output} exists already; choose another output path (nothing was overwritten)')
     bag = read_bag(path)
     with BagWriter(output, storage=bag.storage) as writer:
         for topic in bag.topics.values():
