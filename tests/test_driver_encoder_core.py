@@ -1,0 +1,152 @@
+"""ROSArduinoBridge line parsing, wheel odometry and the retry/freshness timing policies."""
+
+import math
+
+import numpy as np
+import pytest
+
+from balbot_driver.encoder_protocol import EncoderLineError, format_counts, parse_counts
+from balbot_driver.timing import Backoff, Freshness
+from balbot_driver.wheel_odometry import RejectedReadingError, WheelOdometry
+
+COUNTS_PER_WHEEL_REV = 512 * 9.1  # Table 2: 512 counts per motor turn, 9.1:1 gearhead
+
+
+@pytest.mark.parametrize(
+    'line, counts',
+    [(b'123 -456\r\n', (123, -456)), (b'0 0\n', (0, 0)), (b'+7   -2147483648\r\n', (7, -(2**31)))],
+)
+def test_counts_lines(line, counts):
+    assert parse_counts(line) == counts
+
+
+@pytest.mark.parametrize(
+    'line, reason',
+    [
+        (b'', 'missing_line'),
+        (b'123 45', 'partial_line'),
+        (b'12 ab\r\n', 'garbage'),
+        (b'1 2 3\r\n', 'garbage'),
+        (b'\x9b\xfe7x\x00 -\r\n', 'garbage'),
+        (b'Invalid Command\r\n', 'garbage'),
+        (b'1.5 2\r\n', 'garbage'),
+        (b'2147483648 0\r\n', 'count_out_of_range'),
+    ],
+)
+def test_bad_lines_are_rejected_with_a_reason(line, reason):
+    with pytest.raises(EncoderLineError) as caught:
+        parse_counts(line)
+    assert caught.value.reason == reason
+
+
+def test_format_counts_is_what_the_firmware_prints():
+    assert format_counts(-5, 12) == b'-5 12\r\n'
+    assert parse_counts(format_counts(-5, 12)) == (-5, 12)
+
+
+def odometry(**kwargs):
+    settings = {'counts_per_rev': COUNTS_PER_WHEEL_REV, 'max_speed': 200.0, 'velocity_time_constant': 0.0}
+    return WheelOdometry(**{**settings, **kwargs})
+
+
+def test_counts_to_radians_and_rates():
+    wheels = odometry(signs=(1, -1))
+    assert wheels.update((2330, -4659), 0.0) is None  # the first reading only sets the baseline
+    angles, rates = wheels.update((2330 + 100, -4659 - 50), 0.01)
+    # 2430 counts of 4659.2 per turn; the right wheel counts down when rolling forward.
+    assert angles == pytest.approx([2430 / 4659.2 * 2 * math.pi, 4709 / 4659.2 * 2 * math.pi])
+    assert rates == pytest.approx([100 / 4659.2 * 2 * math.pi / 0.01, 50 / 4659.2 * 2 * math.pi / 0.01])
+
+
+def test_rate_filter_is_first_order():
+    wheels = odometry(velocity_time_constant=0.04)
+    wheels.update((0, 0), 0.0)
+    _, first = wheels.update((100, 0), 0.01)  # the first rate is the raw difference
+    _, second = wheels.update((100, 0), 0.02)  # raw rate 0: moves by dt / (tau + dt) = 0.2 toward it
+    assert second[0] == pytest.approx(0.8 * first[0])
+
+
+def test_a_corrupted_reading_is_rejected_and_forgotten():
+    wheels = odometry()
+    wheels.update((1000, 1000), 0.0)
+    wheels.update((1010, 1010), 0.01)
+    with pytest.raises(RejectedReadingError) as caught:
+        wheels.update((1_001_020, 1020), 0.02)
+    assert caught.value.reason == 'counter_jump'
+    angles, _ = wheels.update((1030, 1030), 0.03)
+    assert angles == pytest.approx(np.array([1030, 1030]) / COUNTS_PER_WHEEL_REV * 2 * math.pi)
+    assert wheels.counter_restarts == 0
+
+
+def test_a_counter_that_restarts_keeps_the_angle_continuous():
+    wheels = odometry()
+    wheels.update((5000, -3000), 0.0)
+    before, _ = wheels.update((5010, -3010), 0.01)
+    with pytest.raises(RejectedReadingError):
+        wheels.update((0, 0), 0.02)  # the board reset
+    after, rates = wheels.update((10, -10), 0.03)  # and the next reading continues from zero
+    assert wheels.counter_restarts == 1
+    step = np.array([10, -10]) / COUNTS_PER_WHEEL_REV * 2 * math.pi
+    assert after == pytest.approx(before + step)
+    assert rates == pytest.approx(step / 0.01)
+
+
+def test_continuity_across_a_reconnect():
+    wheels = odometry()
+    wheels.update((20000, 100), 0.0)
+    before, _ = wheels.update((20050, 100), 0.01)
+    wheels.mark_discontinuity()
+    assert wheels.update((3, 7), 5.0) is None  # new baseline: the board restarted while away
+    after, _ = wheels.update((53, 7), 5.01)
+    assert after == pytest.approx(before + np.array([50, 0]) / COUNTS_PER_WHEEL_REV * 2 * math.pi)
+
+
+def test_time_must_advance():
+    wheels = odometry()
+    wheels.update((0, 0), 1.0)
+    with pytest.raises(RejectedReadingError) as caught:
+        wheels.update((1, 1), 1.0)
+    assert caught.value.reason == 'non_increasing_time'
+
+
+def test_fast_but_plausible_motion_is_accepted():
+    wheels = odometry(max_speed=120.0)
+    wheels.update((0, 0), 0.0)
+    counts = int(110.0 * 0.01 * COUNTS_PER_WHEEL_REV / (2 * math.pi))  # 110 rad/s for 10 ms
+    _, rates = wheels.update((counts, -counts), 0.01)
+    assert rates[0] == pytest.approx(110.0, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    'kwargs',
+    [{'counts_per_rev': 0.0}, {'signs': (1, 2)}, {'max_speed': -1.0}, {'velocity_time_constant': -0.1}],
+)
+def test_odometry_rejects_bad_settings(kwargs):
+    with pytest.raises(ValueError):
+        odometry(**kwargs)
+
+
+def test_backoff_doubles_up_to_the_maximum_and_resets():
+    backoff = Backoff(0.1, 0.5)
+    assert backoff.ready(0.0)
+    delays = []
+    for _ in range(5):
+        backoff.failed(10.0)
+        delays.append(backoff.delay)
+    assert delays == pytest.approx([0.1, 0.2, 0.4, 0.5, 0.5])
+    assert not backoff.ready(10.49) and backoff.ready(10.5)
+    backoff.succeeded()
+    assert backoff.ready(10.0)
+    backoff.failed(10.0)
+    assert backoff.delay == pytest.approx(0.1)
+    with pytest.raises(ValueError):
+        Backoff(1.0, 0.5)
+
+
+def test_freshness():
+    freshness = Freshness(0.05)
+    assert not freshness.fresh(0.0) and freshness.age(0.0) == math.inf
+    freshness.received(1.0)
+    assert freshness.fresh(1.049) and not freshness.fresh(1.051)
+    freshness.forget()
+    assert not freshness.fresh(1.0)
