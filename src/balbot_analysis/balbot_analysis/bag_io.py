@@ -230,7 +230,8 @@ def read_bag(path, topics=None, namespace='/'):
         except BagError:
             raise
         except Exception as error:
-            raise BagError(f'{path}: cannot read bag ({type(error).__name__}: {error})') from error
+            reason = ' '.join(str(error).split())  # one line, even for multi-line YAML errors
+            raise BagError(f'{path}: cannot read bag ({type(error).__name__}: {reason})') from error
     data = {
         topic: TopicData(
             name=topic,
