@@ -19,6 +19,7 @@ setup(
     entry_points={
         'console_scripts': [
             'design_report = balbot_controller.design_report:main',
+            'region_of_attraction = balbot_controller.region_of_attraction:main',
         ],
     },
 )
