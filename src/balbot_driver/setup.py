@@ -21,6 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'qik_node = balbot_driver.qik_node:main',
         ],
     },
 )

@@ -1,0 +1,93 @@
+"""What the three driver nodes share: parameter declaration, diagnostics, timing.
+
+Kept apart from the device cores (which never import rclpy) and small: a
+parameter helper, a runtime-change validator and a 1 Hz diagnostics publisher.
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from balbot_model import params
+from balbot_model.health import to_diagnostic_status
+
+DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class ConfigurationError(ValueError):
+    """A parameter is out of range at start-up; the node exits with this message."""
+
+
+def declare(node, name, default, description, read_only=True):
+    """Declare a parameter and return its value.
+
+    Device settings are read-only: they take effect at start-up only, so a
+    runtime change is refused (with rclpy's "read-only" reason) rather than
+    silently ignored.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def load_parameter_set(node):
+    """Declare ``parameter_set`` and load it (balbot_model.params); a bad one is a ConfigurationError."""
+    name = declare(node, 'parameter_set', 'mr_struggles_v1_1', 'shipped parameter set name or path to a parameter YAML')
+    try:
+        return params.load(name)
+    except params.ParameterError as error:
+        raise ConfigurationError(str(error)) from error
+
+
+def monotonic():
+    """Seconds on the clock every timeout and backoff in the drivers uses."""
+    return time.monotonic()
+
+
+class RuntimeParameters:
+    """Validate runtime changes of the writable parameters and apply the accepted ones.
+
+    :param node: the node.
+    :param checks: {name: (predicate, reason)}; a change fails if ``predicate(value)`` is false.
+    :param apply: called with {name: value} after a change is accepted.
+    """
+
+    def __init__(self, node, checks, apply):
+        self.checks, self.apply = checks, apply
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters):
+        changes = {}
+        for parameter in parameters:
+            if parameter.name not in self.checks:
+                continue
+            predicate, reason = self.checks[parameter.name]
+            if not predicate(parameter.value):
+                return SetParametersResult(successful=False, reason=f'{parameter.name}={parameter.value!r}: {reason}')
+            changes[parameter.name] = parameter.value
+        if changes:
+            self.apply(changes)
+        return SetParametersResult(successful=True)
+
+
+class DiagnosticsPublisher:
+    """Publishes one node's :class:`balbot_model.health.Health` on ``diagnostics`` at ``rate``.
+
+    :param node: the node.
+    :param health: its Health.
+    :param name: DiagnosticStatus name, e.g. ``'imu_node: MPU-6050'``.
+    :param hardware_id: e.g. the port or bus.
+    :param rate: publishing rate [Hz].
+    """
+
+    def __init__(self, node, health, name, hardware_id, rate=1.0):
+        self.node, self.health, self.name, self.hardware_id = node, health, name, hardware_id
+        self.publisher = node.create_publisher(DiagnosticArray, 'diagnostics', DIAGNOSTICS_QOS)
+        self.timer = node.create_timer(1.0 / rate, self.publish)
+
+    def publish(self):
+        message = DiagnosticArray()
+        message.header.stamp = self.node.get_clock().now().to_msg()
+        message.status = [to_diagnostic_status(self.health, self.name, self.hardware_id)]
+        self.publisher.publish(message)

@@ -1,0 +1,369 @@
+"""qik_node: the Pololu Qik 2s9v1 motor controller over pyserial, driven by ``wheel_torque``.
+
+Subscribes (sensor-data QoS) to ``wheel_torque`` (sensor_msgs/JointState,
+effort [N·m] per wheel, names ``left_wheel_joint``/``right_wheel_joint``)
+and ``joint_states`` (each wheel's rate relative to the body [rad/s], for
+the back-EMF feedforward). Each torque becomes a voltage through
+:class:`balbot_model.motor.GearedMotor` and a signed 8-bit (or 7-bit) duty
+of ``battery_voltage``. Publishes ``diagnostics`` at 1 Hz.
+
+Start-up, again after every reconnect: autobaud byte 0xAA, firmware version
+query (a clear error if nothing answers), configuration parameters read and
+written only where they differ (EEPROM): ``pwm_mode``, shut down on error
+= 1 and ``serial_timeout``, so the Qik's own watchdog stops the motors if
+this process dies. Then the motors brake until a fresh ``wheel_torque``.
+
+Safety: a ``wheel_torque`` older than ``cmd_timeout`` (by receive time), or
+one with non-finite or missing efforts, brakes the motors (speed 0). The
+error byte is polled every ``error_poll_period`` and decoded into
+diagnostics. A lost port is reported, the motors are treated as stopped,
+and it is reopened with backoff. On shutdown both motors coast.
+"""
+
+import math
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+
+from balbot_driver import qik_protocol as qp
+from balbot_driver.node_support import (
+    ConfigurationError,
+    DiagnosticsPublisher,
+    RuntimeParameters,
+    declare,
+    load_parameter_set,
+    monotonic,
+)
+from balbot_driver.qik_device import QikDevice, QikError
+from balbot_driver.serial_link import PORT_ERRORS, SerialLink
+from balbot_driver.timing import Backoff, Freshness
+from balbot_driver.wheel_drive import WheelDrive
+from balbot_model.health import ERROR, WARN, Health
+
+WHEELS = ('left_wheel_joint', 'right_wheel_joint')
+QIK_SUPPLY_RANGE = (4.5, 13.5)  # V, the Qik 2s9v1's motor supply range
+ERROR_HOLD = 5.0  # s a reported Qik error keeps the diagnostics at WARN
+BRAKE_REPEAT = 0.05  # s between repeated brake commands while stale: keeps the Qik's watchdog fed
+
+
+class RejectedTorqueError(ValueError):
+    """A wheel_torque message that was not used; ``brake`` when it means the controller is unsure."""
+
+    def __init__(self, reason, brake):
+        super().__init__(reason)
+        self.reason, self.brake = reason, brake
+
+
+class QikNode(Node):
+    """Qik 2s9v1 driver; see the module docstring."""
+
+    def __init__(self):
+        super().__init__('qik_node')
+        robot = load_parameter_set(self)
+        port = declare(self, 'port', '/dev/serial0', 'serial device of the Qik (or a udev symlink)')
+        baud = declare(self, 'baud', qp.MAX_BAUD, 'baud rate [bit/s], 1200-38400')
+        self.protocol = declare(self, 'protocol', 'compact', "'compact' or 'pololu' (uses device_id)")
+        self.device_id = declare(self, 'device_id', qp.DEFAULT_DEVICE_ID, 'Qik device id for the Pololu protocol')
+        self.crc = declare(self, 'crc', False, 'append CRC-7 bytes (set when the CRC jumper is fitted)')
+        left_motor = declare(self, 'left_motor', 'M0', "Qik output of the left wheel, 'M0' or 'M1'; right is the other")
+        left_sign = declare(self, 'left_sign', 1, '+1 or -1 so that a positive left torque rolls forward')
+        right_sign = declare(self, 'right_sign', 1, '+1 or -1 so that a positive right torque rolls forward')
+        self.pwm_mode = declare(self, 'pwm_mode', 1, 'Qik parameter 1: 0 7-bit 31.5 kHz, 1 8-bit 15.7 kHz, 2, 3')
+        serial_timeout = declare(self, 'serial_timeout', 0.262, 'Qik watchdog (parameter 3) [s], 0.262-503')
+        battery_voltage = declare(
+            self, 'battery_voltage', robot.drive.battery_voltage, 'motor supply voltage [V]', read_only=False
+        )
+        cmd_timeout = declare(self, 'cmd_timeout', 0.05, 'wheel_torque older than this brakes [s]', read_only=False)
+        speed_timeout = declare(self, 'speed_timeout', 0.1, 'joint_states older than this: no feedforward [s]')
+        self.feedforward = declare(self, 'back_emf_feedforward', True, 'add the back-EMF of the joint_states rate')
+        self.error_poll_period = declare(self, 'error_poll_period', 1.0, 'period of error byte queries [s]')
+        reply_timeout = declare(self, 'reply_timeout', 0.1, 'longest wait for a Qik reply [s]')
+
+        self._validate(baud, left_motor, (left_sign, right_sign), serial_timeout, battery_voltage, cmd_timeout)
+        for name, value in (
+            ('speed_timeout', speed_timeout),
+            ('error_poll_period', self.error_poll_period),
+            ('reply_timeout', reply_timeout),
+        ):
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigurationError(f'{name} must be > 0 s, got {value}')
+        self.wanted_parameters = {
+            qp.PARAM_PWM: self.pwm_mode,
+            qp.PARAM_SHUTDOWN_ON_ERROR: 1,
+            qp.PARAM_SERIAL_TIMEOUT: qp.serial_timeout_value(serial_timeout),
+        }
+        left_index = 0 if left_motor == 'M0' else 1
+        self.motor_index = {WHEELS[0]: left_index, WHEELS[1]: 1 - left_index}
+        self.signs = {WHEELS[0]: left_sign, WHEELS[1]: right_sign}
+        self.drives = {wheel: WheelDrive(robot.motor, battery_voltage) for wheel in WHEELS}
+        self.torque = Freshness(cmd_timeout)
+        self.wheel_speeds = {wheel: 0.0 for wheel in WHEELS}
+        self.speed_freshness = Freshness(speed_timeout)
+        RuntimeParameters(
+            self,
+            {
+                'battery_voltage': (_in_supply_range, f'must be within the Qik supply range {QIK_SUPPLY_RANGE} V'),
+                'cmd_timeout': (lambda value: math.isfinite(value) and 0.0 < value <= 1.0, 'must be in (0, 1] s'),
+            },
+            self._apply,
+        )
+
+        self.link = SerialLink(port, baud, reply_timeout, Backoff(0.1, 2.0))
+        self.qik = None  # set once the start-up handshake succeeded on the open port
+        self.health = Health()
+        self.last_logged_fault = None
+        self.last_stamp = None
+        self.next_error_poll = 0.0
+        self.last_qik_error = None  # (time, text)
+        self.error_counts = {name: 0 for name in qp.ERROR_BITS.values()}
+        self.eeprom_writes = 0
+        self.stale_stops = 0
+        self.motors_driven = False
+        self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data)
+        self.create_subscription(JointState, 'joint_states', self.on_joint_states, qos_profile_sensor_data)
+        self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: Qik 2s9v1', port)
+        self.next_brake = 0.0
+        # Staleness is checked every cmd_timeout / 10 (at most 5 ms), so a brake is at most 10 % late.
+        self.timer = self.create_timer(min(cmd_timeout / 10.0, 0.005), self.service)
+
+    def _validate(self, baud, left_motor, signs, serial_timeout, battery_voltage, cmd_timeout):
+        problems = []
+        if not 1200 <= baud <= qp.MAX_BAUD:
+            problems.append(f'baud must be 1200-{qp.MAX_BAUD} (the Qik autobauds up to 38400), got {baud}')
+        if self.protocol not in ('compact', 'pololu'):
+            problems.append(f"protocol must be 'compact' or 'pololu', got {self.protocol!r}")
+        if not 0 <= self.device_id <= 127:
+            problems.append(f'device_id must be 0-127, got {self.device_id}')
+        if left_motor not in ('M0', 'M1'):
+            problems.append(f"left_motor must be 'M0' or 'M1', got {left_motor!r}")
+        if any(sign not in (1, -1) for sign in signs):
+            problems.append(f'left_sign and right_sign must be 1 or -1, got {signs}')
+        if self.pwm_mode not in range(4):
+            problems.append(f'pwm_mode must be 0-3, got {self.pwm_mode}')
+        if not qp.serial_timeout_seconds(1) <= serial_timeout <= qp.serial_timeout_seconds(0x7F):
+            problems.append(f'serial_timeout must be 0.262-503 s (the watchdog must stay on), got {serial_timeout}')
+        if not _in_supply_range(battery_voltage):
+            problems.append(f'battery_voltage must be within {QIK_SUPPLY_RANGE} V, got {battery_voltage}')
+        if not (math.isfinite(cmd_timeout) and 0.0 < cmd_timeout <= 1.0):
+            problems.append(f'cmd_timeout must be in (0, 1] s, got {cmd_timeout}')
+        if problems:
+            raise ConfigurationError('; '.join(problems))
+
+    def _apply(self, changes):
+        if 'battery_voltage' in changes:
+            for drive in self.drives.values():
+                drive.battery_voltage = float(changes['battery_voltage'])
+        if 'cmd_timeout' in changes:
+            self.torque.timeout = float(changes['cmd_timeout'])
+
+    # --- connection ------------------------------------------------------
+    def service(self):
+        now = monotonic()
+        if self.qik is None:
+            self.connect(now)
+            return
+        try:
+            if not self.torque.fresh(now) and (self.motors_driven or now >= self.next_brake):
+                self.brake(now)
+            if now >= self.next_error_poll:
+                self.poll_error_byte(now)
+        except (QikError, *PORT_ERRORS) as error:
+            self.on_port_lost(error, now)
+            return
+        self.update_fault(now)
+
+    def connect(self, now):
+        if not self.link.connect(now):
+            if self.link.last_error is not None:
+                self._report_fault(f'{self.link.last_error}; motors treated as stopped')
+            return
+        qik = QikDevice(self.link.port, self.protocol, self.device_id, self.crc, self.link.describe())
+        try:
+            self.handshake(qik)
+        except QikError as error:
+            self.link.close()
+            self.link.backoff.failed(now)
+            self._report_fault(f'{error}; motors treated as stopped, retrying')
+            return
+        except PORT_ERRORS as error:
+            self.on_port_lost(error, now)
+            return
+        self.qik = qik
+        self.health.record('connections', self.link.connections)
+        self.torque.forget()  # drive again only on a command that arrives from now on
+        self.next_error_poll = now + self.error_poll_period
+        self.health.clear_fault()
+        self.last_logged_fault = None
+
+    def handshake(self, qik):
+        """Autobaud, identify, configure (EEPROM only where needed), clear errors, brake."""
+        qik.autobaud()
+        version = qik.firmware_version()
+        written = qik.configure(self.wanted_parameters)
+        for number, (old, new) in written.items():
+            self.get_logger().warning(f'Qik parameter {number} ({qp.PARAMETER_NAMES[number]}): {old} -> {new} (EEPROM)')
+        self.eeprom_writes += len(written)
+        self.health.record('eeprom_writes', self.eeprom_writes)
+        leftover = qik.error_byte()  # e.g. a format error from our 0xAA if the Qik had autobauded already
+        self.health.record('startup_error_byte', f'0x{leftover:02X}')
+        qik.set_speeds((0, 0))
+        self.motors_driven = False
+        self.health.record('firmware_version', version)
+        timeout = qp.serial_timeout_seconds(self.wanted_parameters[qp.PARAM_SERIAL_TIMEOUT])
+        self.get_logger().info(
+            f'Qik 2s9v1 firmware {version} on {self.link.describe()}: {self.protocol} protocol, '
+            f'crc {"on" if self.crc else "off"}, pwm mode {self.pwm_mode}, watchdog {timeout:.3f} s'
+        )
+
+    def on_port_lost(self, error, now):
+        self.link.lost(error, now)
+        self.qik = None
+        self.motors_driven = False
+        self.torque.forget()
+        self._report_fault(f'{self.link.last_error}; motors treated as stopped, reconnecting')
+
+    # --- commands --------------------------------------------------------
+    def on_wheel_torque(self, message):
+        now = monotonic()
+        try:
+            efforts = self.parse_torque(message)
+        except RejectedTorqueError as rejection:
+            self.health.reject(rejection.reason)
+            if rejection.brake:
+                self.torque.forget()
+                self._send_safely(lambda: self.brake(now), now)
+            return
+        self.torque.received(now)
+        speeds = self.motor_speeds(efforts, now)
+        self._send_safely(lambda: self.drive(speeds), now)
+
+    def parse_torque(self, message):
+        """{wheel: effort [N·m]} from a wheel_torque message, or a RejectedTorqueError."""
+        stamp = Time.from_msg(message.header.stamp).nanoseconds
+        if stamp and self.last_stamp is not None and stamp <= self.last_stamp:
+            reason = 'out_of_order_stamp' if stamp < self.last_stamp else 'duplicate_stamp'
+            raise RejectedTorqueError(reason, brake=False)
+        names = list(message.name)
+        if len(message.effort) != len(names) or any(wheel not in names for wheel in WHEELS):
+            raise RejectedTorqueError('bad_names', brake=True)
+        efforts = {wheel: float(message.effort[names.index(wheel)]) for wheel in WHEELS}
+        if not all(math.isfinite(effort) for effort in efforts.values()):
+            raise RejectedTorqueError('non_finite_effort', brake=True)
+        if stamp:
+            self.last_stamp = stamp
+        return efforts
+
+    def on_joint_states(self, message):
+        names = list(message.name)
+        if len(message.velocity) != len(names) or any(wheel not in names for wheel in WHEELS):
+            self.health.reject('joint_states_bad_names')
+            return
+        speeds = {wheel: float(message.velocity[names.index(wheel)]) for wheel in WHEELS}
+        if not all(math.isfinite(speed) for speed in speeds.values()):
+            self.health.reject('joint_states_non_finite')
+            return
+        self.wheel_speeds = speeds
+        self.speed_freshness.received(monotonic())
+
+    def motor_speeds(self, efforts, now):
+        """Signed Qik speeds (M0, M1) for wheel efforts, with back-EMF feedforward."""
+        use_speed = self.feedforward and self.speed_freshness.fresh(now)
+        if self.feedforward and not use_speed:
+            self.health.reject('stale_joint_states')
+        speeds = [0, 0]
+        for wheel, effort in efforts.items():
+            relative_speed = self.wheel_speeds[wheel] if use_speed else 0.0
+            duty, saturated = self.drives[wheel].duty(effort, relative_speed)
+            if saturated:
+                self.health.reject('saturated_torque')
+            speeds[self.motor_index[wheel]] = qp.speed_from_duty(self.signs[wheel] * duty, self.pwm_mode)
+        return tuple(speeds)
+
+    def drive(self, speeds):
+        self.qik.set_speeds(speeds)
+        self.motors_driven = any(speeds)
+        self.health.record('motor_speeds_m0_m1', f'{speeds[0]} {speeds[1]}')
+
+    def brake(self, now):
+        self.next_brake = now + BRAKE_REPEAT
+        if self.motors_driven:
+            self.stale_stops += 1
+            self.health.record('stops', self.stale_stops)
+        self.qik.set_speeds((0, 0))
+        self.motors_driven = False
+        self.health.record('motor_speeds_m0_m1', '0 0')
+
+    def _send_safely(self, send, now):
+        if self.qik is None:
+            return  # not connected: the motors are treated as stopped
+        try:
+            send()
+        except PORT_ERRORS as error:
+            self.on_port_lost(error, now)
+
+    # --- diagnostics -----------------------------------------------------
+    def poll_error_byte(self, now):
+        self.next_error_poll = now + self.error_poll_period
+        error_byte = self.qik.error_byte()
+        if not error_byte:
+            return
+        names = qp.decode_error_byte(error_byte)
+        for name in names:
+            self.error_counts[name] += 1
+            self.health.record(f'qik_error_{name}', self.error_counts[name])
+        text = f'Qik error byte 0x{error_byte:02X}: {", ".join(names) or "unused bits"}'
+        self.health.record('last_error_byte', text)
+        self.last_qik_error = (now, text)
+        self.get_logger().warning(text)
+
+    def update_fault(self, now):
+        if self.last_qik_error is not None and now - self.last_qik_error[0] < ERROR_HOLD:
+            self.health.set_fault(self.last_qik_error[1], WARN)
+        elif self.health.fault is not None:
+            self.health.clear_fault()
+
+    def _report_fault(self, message):
+        self.health.set_fault(message, ERROR)
+        if message != self.last_logged_fault:
+            self.get_logger().error(message)
+            self.last_logged_fault = message
+
+    def coast_and_close(self):
+        """Both motors coast, then the port closes (shutdown)."""
+        if self.qik is not None:
+            try:
+                self.qik.coast()
+            except PORT_ERRORS:
+                pass  # the port is gone; the Qik's serial timeout stops the motors
+        self.link.close()
+
+
+def _in_supply_range(value):
+    return isinstance(value, (int, float)) and QIK_SUPPLY_RANGE[0] <= value <= QIK_SUPPLY_RANGE[1]
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = QikNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigurationError as error:
+        rclpy.logging.get_logger('qik_node').fatal(f'bad parameter: {error}')
+        sys.exit(1)
+    finally:
+        if node is not None:
+            node.coast_and_close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
