@@ -20,6 +20,7 @@ setup(
         'console_scripts': [
             'design_report = balbot_controller.design_report:main',
             'region_of_attraction = balbot_controller.region_of_attraction:main',
+            'lqr_node = balbot_controller.lqr_node:main',
         ],
     },
 )

@@ -18,6 +18,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'kalman_node = balbot_estimator.kalman_node:main',
         ],
     },
 )

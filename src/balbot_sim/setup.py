@@ -21,6 +21,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'sim_node = balbot_sim.sim_node:main',
+            'twin_demo = balbot_sim.twin_demo:main',
         ],
     },
 )

@@ -1,0 +1,75 @@
+"""The balance control law: u = −Kx with saturation, arming and a fall latch.
+
+Plain Python; :mod:`balbot_controller.lqr_node` is its ROS adapter. K comes
+from :func:`balbot_controller.lqr_design.design_lqr` (python-control sign,
+u = −Kx). The output is τ0, the total wheel torque of eq. 22-23 [N·m].
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from balbot_model.dynamics import THETA
+
+DEFAULT_FALL_ANGLE = math.radians(45.0)  # SaltyBot's cut-off; teeterbot uses 60°, Balboa 70°
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """:param torque: τ0 to apply [N·m]. :param saturated: clipped at max_torque.
+    :param reason: why the torque is zero when it is forced to be, else ''."""
+
+    torque: float
+    saturated: bool
+    reason: str
+
+
+class BalanceController:
+    """Arming, fall detection and the saturated LQR law.
+
+    :param gain: K, shape (4,), for u = −Kx.
+    :param max_torque: |τ0| limit [N·m].
+    :param fall_angle: |θ| beyond which the robot has fallen [rad]; the
+        controller disarms and stays disarmed until :meth:`arm`.
+    """
+
+    def __init__(self, gain, max_torque, fall_angle=DEFAULT_FALL_ANGLE):
+        self.set_gain(gain)
+        self.max_torque = max_torque
+        self.fall_angle = fall_angle
+        self.armed = False
+        self.fallen = False
+
+    def set_gain(self, gain):
+        gain = np.asarray(gain, dtype=float).reshape(4)
+        if not np.all(np.isfinite(gain)):
+            raise ValueError(f'gain must be finite, got {gain}')
+        self.gain = gain
+
+    def arm(self):
+        """Enable control; this also clears a fall latch."""
+        self.armed = True
+        self.fallen = False
+
+    def disarm(self):
+        self.armed = False
+
+    def detect_fall(self, state):
+        return abs(state[THETA]) > self.fall_angle
+
+    def compute(self, state):
+        """τ0 for state x = [φ, θ, φ̇, θ̇]."""
+        state = np.asarray(state, dtype=float)
+        if not np.all(np.isfinite(state)):
+            return ControlOutput(0.0, False, 'state_not_finite')
+        if self.detect_fall(state):
+            self.fallen = True
+            self.armed = False
+        if self.fallen:
+            return ControlOutput(0.0, False, 'fallen')
+        if not self.armed:
+            return ControlOutput(0.0, False, 'disarmed')
+        wanted = -float(self.gain @ state)
+        torque = min(max(wanted, -self.max_torque), self.max_torque)
+        return ControlOutput(torque, torque != wanted, '')

@@ -1,0 +1,173 @@
+"""The full balance state [φ, θ, φ̇, θ̇] from IMU and wheel encoder samples.
+
+θ and the gyro bias come from :class:`~balbot_estimator.tilt_kalman.TiltKalman`;
+θ̇ = ω − b. The encoders sit in the body and measure the wheel *relative to
+it*, ψ = φ − θ (REFERENCE §1; the hinge friction βm(φ̇ − θ̇) of eq. 22 is
+exactly this), so φ = mean(ψ_left, ψ_right) + θ and φ̇ = mean(ψ̇) + θ̇, with
+ψ̇ low-passed because differenced counts are coarse (one count at 200 Hz is
+0.27 rad/s).
+
+Every rejected sample is counted in a :class:`~balbot_model.health.Health`
+under a named reason, and the estimator carries on. No state is produced
+while calibrating or while the wheel data are stale: the controller then
+times out and the motors stop.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from balbot_estimator.gyro_calibration import GyroCalibrator
+
+MAX_RATE = math.radians(2000.0)  # the MPU-6050's widest range [rad/s]
+MIN_ACCEL, MAX_ACCEL = 0.1 * 9.81, 8.0 * 9.81  # a tilt needs gravity to be seen [m/s²]
+
+
+@dataclass(frozen=True)
+class BalanceState:
+    """One estimate. Angles [rad], rates [rad/s], stamp [s]."""
+
+    stamp: float
+    phi: float
+    theta: float
+    phi_dot: float
+    theta_dot: float
+    bias: float
+    covariance: np.ndarray  # P of the [θ, b] filter
+    accel_tilt: float
+    rates: np.ndarray  # bias-corrected gyro vector [rad/s]
+
+    def vector(self):
+        return np.array([self.phi, self.theta, self.phi_dot, self.theta_dot])
+
+
+class BalanceStateEstimator:
+    """IMU + encoders → :class:`BalanceState`.
+
+    :param kalman: a :class:`~balbot_estimator.tilt_kalman.TiltKalman`.
+    :param axes: an :class:`~balbot_estimator.imu_axes.ImuAxes`.
+    :param health: where rejections are counted.
+    :param calibration_samples: start-up gyro samples; 0 uses ``gyro_bias``.
+    :param gyro_bias: pitch-rate bias when not calibrating [rad/s].
+    :param max_sample_gap: an IMU gap longer than this restarts the filter [s].
+    :param wheel_timeout: wheel data older than this (by stamp) are stale [s].
+    :param wheel_rate_time_constant: low-pass on ψ̇ [s].
+    """
+
+    def __init__(self, kalman, axes, health, calibration_samples=100, gyro_bias=0.0, max_sample_gap=0.25,
+                 wheel_timeout=0.1, wheel_rate_time_constant=0.02):
+        self.kalman = kalman
+        self.axes = axes
+        self.health = health
+        self.calibrator = GyroCalibrator(calibration_samples) if calibration_samples > 0 else None
+        self.gyro_bias = gyro_bias
+        self.max_sample_gap = max_sample_gap
+        self.wheel_timeout = wheel_timeout
+        self.wheel_rate_time_constant = wheel_rate_time_constant
+        self.reset()
+
+    def reset(self):
+        """Forget everything; calibrate again if configured to."""
+        self.last_imu_stamp = None
+        self.last_wheel_stamp = None
+        self.wheel_angle = None
+        self.wheel_rate = 0.0
+        self.rate_offsets = np.zeros(3)
+        self.initialized = False
+        if self.calibrator is not None:
+            self.calibrator.reset()
+
+    @property
+    def calibrating(self):
+        return self.calibrator is not None and not self.calibrator.done
+
+    def on_wheels(self, stamp, angles, rates):
+        """One encoder sample: relative wheel angles [rad] and rates [rad/s]."""
+        if not (np.all(np.isfinite(angles)) and np.all(np.isfinite(rates)) and math.isfinite(stamp)):
+            self.health.reject('wheels_not_finite')
+            return
+        if not self.accept_stamp(stamp, self.last_wheel_stamp, 'wheels'):
+            return
+        rate = float(np.mean(rates))
+        if self.last_wheel_stamp is None:
+            self.wheel_rate = rate
+        else:
+            blend = 1.0 - math.exp(-(stamp - self.last_wheel_stamp) / self.wheel_rate_time_constant)
+            self.wheel_rate += blend * (rate - self.wheel_rate)
+        self.last_wheel_stamp = stamp
+        self.wheel_angle = float(np.mean(angles))
+
+    def on_imu(self, stamp, rate, accel):
+        """One IMU sample (gyro [rad/s], accelerometer [m/s²]); a state or None."""
+        rate, accel = np.asarray(rate, dtype=float), np.asarray(accel, dtype=float)
+        if not self.plausible_imu(stamp, rate, accel):
+            return None
+        if not self.accept_stamp(stamp, self.last_imu_stamp, 'imu'):
+            return None
+        tilt = self.axes.accel_tilt(accel)
+        if self.calibrating:
+            self.last_imu_stamp = stamp
+            if self.calibrator.add(rate, tilt):
+                self.rate_offsets = self.calibrator.offset
+                self.gyro_bias = self.axes.pitch_rate(self.calibrator.offset)
+                self.start_filter(self.calibrator.tilt)
+            return None
+        if not self.initialized:
+            self.rate_offsets[self.axes.pitch[0]] = self.axes.pitch[1] * self.gyro_bias
+            self.start_filter(tilt)
+            self.last_imu_stamp = stamp
+            return None
+        dt = stamp - self.last_imu_stamp
+        self.last_imu_stamp = stamp
+        if dt > self.max_sample_gap:
+            self.health.reject('imu_gap')
+            self.start_filter(tilt, keep_bias=True)
+            return None
+        pitch_rate = self.axes.pitch_rate(rate)
+        self.kalman.step(dt, pitch_rate, tilt)
+        return self.compose(stamp, pitch_rate, tilt, rate)
+
+    def start_filter(self, tilt, keep_bias=False):
+        bias = self.kalman.bias if keep_bias else self.gyro_bias
+        self.kalman.initialize(tilt, bias, bias_variance=self.kalman.process_variance[1, 1] * 100.0)
+        self.initialized = True
+
+    def compose(self, stamp, pitch_rate, tilt, rate):
+        """φ = ψ + θ (REFERENCE §1) once the wheels are fresh."""
+        if self.wheel_angle is None or abs(stamp - self.last_wheel_stamp) > self.wheel_timeout:
+            self.health.reject('wheels_stale')
+            return None
+        theta = self.kalman.angle
+        theta_dot = pitch_rate - self.kalman.bias
+        corrected = rate - self.rate_offsets
+        corrected[self.axes.pitch[0]] = self.axes.pitch[1] * theta_dot
+        return BalanceState(
+            stamp=stamp,
+            phi=self.wheel_angle + theta,
+            theta=theta,
+            phi_dot=self.wheel_rate + theta_dot,
+            theta_dot=theta_dot,
+            bias=self.kalman.bias,
+            covariance=self.kalman.covariance,
+            accel_tilt=tilt,
+            rates=corrected,
+        )
+
+    def plausible_imu(self, stamp, rate, accel):
+        if not (math.isfinite(stamp) and np.all(np.isfinite(rate)) and np.all(np.isfinite(accel))):
+            self.health.reject('imu_not_finite')
+            return False
+        if np.any(np.abs(rate) > MAX_RATE):
+            self.health.reject('imu_absurd_rate')
+            return False
+        if not MIN_ACCEL <= float(np.linalg.norm(accel)) <= MAX_ACCEL:
+            self.health.reject('imu_absurd_accel')
+            return False
+        return True
+
+    def accept_stamp(self, stamp, previous, source):
+        if previous is None or stamp > previous:
+            return True
+        self.health.reject(f'{source}_duplicate_stamp' if stamp == previous else f'{source}_out_of_order')
+        return False

@@ -1,0 +1,252 @@
+"""sim_node: the simulated twin, publishing what the robot's drivers publish.
+
+Publishes ``imu/data_raw`` (as imu_node), ``joint_states`` (as encoder_node)
+and the ground truth ``sim/state``; consumes ``wheel_torque`` (as qik_node).
+Physics follows the wall clock times ``real_time_factor``. Header stamps are
+the node's clock at the start of the run plus simulated time, so with a
+factor other than 1 they run at simulated speed (stamp differences stay
+true sample intervals for the estimator).
+
+Services: ``sim/reset``, ``sim/release`` (let go of a held robot) and
+``sim/push`` (apply the ``push_*`` parameters now), all std_srvs/Trigger.
+"""
+
+import math
+import sys
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+from balbot_model import params
+from balbot_model.dynamics import STATE_NAMES
+from balbot_model.health import ERROR, WARN, Health, to_diagnostic_status
+from balbot_model.shutdown import interrupt_on_signals
+from balbot_sim.sensors import EncoderModel, ImuModel
+from balbot_sim.twin import Push, Twin
+
+WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
+HELD = 'held at the initial state'
+MAX_CATCH_UP = 0.1  # s of simulated time per callback before we declare an overrun
+
+
+class SimNode(Node):
+    def __init__(self):
+        super().__init__('sim_node')
+        robot = params.load(self.declare_parameter('parameter_set', 'mr_struggles_v1_1').value)
+        self.rate = self.declare_parameter('rate', 1.0 / robot.controller.control_period).value
+        physics_rate = self.declare_parameter('physics_rate', 1000.0).value
+        self.real_time_factor = self.declare_parameter('real_time_factor', 1.0).value
+        initial_state = self.declare_parameter('initial_state', [0.0, math.radians(5.0), 0.0, 0.0]).value
+        seed = self.declare_parameter('seed', 0).value
+        self.hold_time = self.declare_parameter('hold_time', 0.0).value
+        self.command_timeout = self.declare_parameter('command_timeout', 0.05).value
+        self.declare_parameter('push_force', 0.0)
+        self.declare_parameter('push_duration', 0.1)
+        self.declare_parameter('push_height', 0.1)
+        self.push_time = self.declare_parameter('push_time', -1.0).value
+        ground_angle = self.declare_parameter('ground_contact_angle', math.pi / 2).value
+        self.frame_id = self.declare_parameter('frame_id', 'imu_link').value
+        self.check_parameters(physics_rate, initial_state, ground_angle)
+
+        self.twin = Twin(robot, initial_state, 1.0 / physics_rate, ground_angle)
+        self.imu = ImuModel(robot.sensors, robot.body.wheel_radius, robot.body.gravity, np.random.default_rng(seed))
+        self.encoder = EncoderModel(robot.sensors.encoder_counts_per_motor_rev * robot.motor.gear_ratio)
+        self.gyro_variance = robot.sensors.gyro_noise_std**2
+        self.accel_variance = self.imu.accel_noise_std**2
+        self.command = np.zeros(2)
+        self.command_received = None
+        self.pushed_automatically = False
+        self.health = Health()
+        self.start_run()
+
+        self.imu_pub = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
+        self.truth_pub = self.create_publisher(JointState, 'sim/state', qos_profile_sensor_data)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data)
+        self.create_service(Trigger, 'sim/reset', self.on_reset)
+        self.create_service(Trigger, 'sim/release', self.on_release)
+        self.create_service(Trigger, 'sim/push', self.on_push)
+        self.create_timer(1.0 / (self.rate * self.real_time_factor), self.on_sensor_tick)
+        self.create_timer(1.0, self.publish_diagnostics)
+
+    def check_parameters(self, physics_rate, initial_state, ground_angle):
+        problems = []
+        if not self.rate > 0.0 or not physics_rate >= self.rate:
+            problems.append(f'need 0 < rate <= physics_rate, got rate={self.rate}, physics_rate={physics_rate}')
+        if not self.real_time_factor > 0.0:
+            problems.append(f'real_time_factor must be > 0, got {self.real_time_factor}')
+        if len(initial_state) != 4 or not all(math.isfinite(v) for v in initial_state):
+            problems.append(f'initial_state needs 4 finite values {list(STATE_NAMES)}, got {list(initial_state)}')
+        elif not abs(initial_state[1]) < ground_angle:
+            problems.append(f'initial tilt {initial_state[1]} rad is already on the ground ({ground_angle} rad)')
+        if not self.command_timeout > 0.0:
+            problems.append(f'command_timeout must be > 0, got {self.command_timeout}')
+        if problems:
+            raise ValueError('sim_node parameters: ' + '; '.join(problems))
+
+    def start_run(self):
+        self.twin.reset()
+        self.encoder.reset()
+        self.origin = self.get_clock().now()
+        self.pushed_automatically = False
+        if self.hold_time == 0.0:
+            self.twin.release()
+
+    def simulated_target(self):
+        """Simulated time the twin should have reached now [s]."""
+        return (self.get_clock().now() - self.origin).nanoseconds * 1e-9 * self.real_time_factor
+
+    def sync(self):
+        """Integrate up to the present with the command currently held."""
+        target = self.simulated_target()
+        if target - self.twin.time > MAX_CATCH_UP:
+            self.health.reject('physics_overrun')
+            self.twin.time = target - MAX_CATCH_UP
+        command = self.command if self.command_is_fresh() else np.zeros(2)
+        while self.twin.time + self.twin.physics_step <= target:
+            self.release_when_due()
+            self.push_when_due()
+            was_fallen = self.twin.fallen
+            self.twin.step(command)
+            if self.twin.fallen and not was_fallen:
+                self.get_logger().warning(f'robot fell at t = {self.twin.time:.3f} s; integration stopped')
+                self.health.set_fault('fallen: body on the ground', ERROR)
+
+    def release_when_due(self):
+        if self.twin.held and 0.0 < self.hold_time <= self.twin.time:
+            self.twin.release()
+
+    def push_when_due(self):
+        if not self.pushed_automatically and 0.0 <= self.push_time <= self.twin.time:
+            self.pushed_automatically = True
+            self.twin.start_push(self.configured_push())
+
+    def configured_push(self):
+        return Push(
+            force=self.get_parameter('push_force').value,
+            duration=self.get_parameter('push_duration').value,
+            height=self.get_parameter('push_height').value,
+        )
+
+    def command_is_fresh(self):
+        if self.command_received is None:
+            return False
+        age = (self.get_clock().now() - self.command_received).nanoseconds * 1e-9
+        return age <= self.command_timeout
+
+    def on_wheel_torque(self, message):
+        efforts = dict(zip(message.name, message.effort, strict=False))
+        if not all(joint in efforts for joint in WHEEL_JOINTS):
+            self.health.reject('torque_names')
+            return
+        command = np.array([efforts[joint] for joint in WHEEL_JOINTS])
+        if not np.all(np.isfinite(command)):
+            self.health.reject('torque_not_finite')
+            return
+        self.sync()  # the old command holds until this instant
+        self.command = command
+        self.command_received = self.get_clock().now()
+
+    def on_sensor_tick(self):
+        self.sync()
+        stamp = self.origin + Duration(nanoseconds=int(self.twin.time * 1e9))
+        self.publish_sensors(stamp.to_msg())
+        if self.command_received is not None and not self.command_is_fresh():
+            self.health.record('command', 'stale: zero torque')
+        else:
+            self.health.record('command', 'fresh' if self.command_received is not None else 'none yet')
+
+    def publish_sensors(self, stamp):
+        state = self.twin.state
+        rate, accel = self.imu.read(state, self.twin.accelerations, self.twin.time)
+        imu = Imu()
+        imu.header.stamp = stamp
+        imu.header.frame_id = self.frame_id
+        imu.orientation_covariance[0] = -1.0
+        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (float(v) for v in rate)
+        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (float(v) for v in accel)
+        for index in (0, 4, 8):
+            imu.angular_velocity_covariance[index] = self.gyro_variance
+            imu.linear_acceleration_covariance[index] = self.accel_variance
+        self.imu_pub.publish(imu)
+
+        angle, wheel_rate = self.encoder.read(state, self.twin.time)
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.name = list(WHEEL_JOINTS)
+        joints.position = [angle, angle]
+        joints.velocity = [wheel_rate, wheel_rate]
+        self.joint_pub.publish(joints)
+
+        truth = JointState()
+        truth.header.stamp = stamp
+        truth.name = ['wheel', 'pitch']
+        truth.position = [float(state[0]), float(state[1])]
+        truth.velocity = [float(state[2]), float(state[3])]
+        truth.effort = [float(self.twin.applied.sum()), 0.0]
+        self.truth_pub.publish(truth)
+
+    def on_reset(self, request, response):
+        self.start_run()
+        self.command_received = None
+        self.health.clear_fault()
+        response.success, response.message = True, 'twin reset to its initial state'
+        return response
+
+    def on_release(self, request, response):
+        self.twin.release()
+        response.success, response.message = True, 'released'
+        return response
+
+    def on_push(self, request, response):
+        push = self.configured_push()
+        if not all(math.isfinite(v) for v in (push.force, push.duration, push.height)) or push.duration <= 0.0:
+            response.success, response.message = False, f'invalid push parameters {push}'
+            return response
+        self.sync()
+        self.twin.start_push(push)
+        response.success, response.message = True, f'pushing {push.force} N for {push.duration} s at {push.height} m'
+        return response
+
+    def report_hold(self):
+        if self.twin.held and self.health.fault is None:
+            self.health.set_fault(HELD, WARN)
+        elif not self.twin.held and self.health.fault == HELD:
+            self.health.clear_fault()
+
+    def publish_diagnostics(self):
+        self.health.record('sim_time', self.twin.time)
+        self.health.record('held', self.twin.held)
+        self.health.record('fallen', self.twin.fallen)
+        self.health.record('applied_torque', float(self.twin.applied.sum()))
+        self.report_hold()
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [to_diagnostic_status(self.health, f'{self.get_name()}: twin', 'balbot_sim')]
+        self.diagnostics_pub.publish(array)
+
+
+def main(args=None):
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    interrupt_on_signals()
+    try:
+        rclpy.spin(SimNode())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:  # a bad parameter or parameter file
+        sys.exit(f'sim_node: {error}')
+    finally:
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
