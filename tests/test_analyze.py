@@ -57,13 +57,17 @@ def joints(stamp_ns, names, position=(), velocity=(), effort=()):
 
 
 class Run:
-    """A 6 s balancing run at 200 Hz: θ decays from 5° as a damped cosine."""
+    """A 6 s balancing run at 200 Hz: θ decays from 5° as a damped cosine, after ``hold`` s held at 5°."""
 
-    def __init__(self, seed=1):
+    def __init__(self, seed=1, hold=0.0):
         rng = np.random.default_rng(seed)
-        self.t = np.arange(int(DURATION * RATE)) / RATE
-        self.theta = math.radians(5.0) * np.exp(-self.t / 0.4) * np.cos(2 * math.pi * 1.5 * self.t)
-        self.phi = 4.0 * (1.0 - np.exp(-self.t / 0.5))  # the wheels roll 4 rad forward
+        self.hold = hold
+        self.t = np.arange(int((hold + DURATION) * RATE)) / RATE
+        free = np.maximum(self.t - hold, 0.0)
+        self.theta = math.radians(5.0) * np.exp(-free / 0.4) * np.cos(2 * math.pi * 1.5 * free)
+        self.phi = 4.0 * (1.0 - np.exp(-free / 0.5))  # the wheels roll 4 rad forward
+        self.rates = np.stack([np.gradient(self.phi, self.t), np.gradient(self.theta, self.t)], axis=1)
+        self.rates[self.t < hold] = 0.0  # a held twin reports exactly zero rates
         self.kalman_error = rng.normal(0.0, math.radians(0.2), len(self.t))
         self.accel_error = rng.normal(math.radians(0.5), math.radians(0.6), len(self.t))
         self.torque = np.clip(-1.0 * self.theta, -MAX_TORQUE, MAX_TORQUE)  # saturates while |θ| > 1.15°
@@ -91,7 +95,7 @@ class Run:
                 bag.write_message(
                     '/sim/state',
                     stamp + 100_000,
-                    joints(stamp, ('wheel', 'pitch'), (self.phi[i], self.theta[i]), (0, 0)),
+                    joints(stamp, ('wheel', 'pitch'), (self.phi[i], self.theta[i]), self.rates[i]),
                 )
                 bag.write_message(
                     '/state',
@@ -112,7 +116,7 @@ class Run:
 
     def settling_time(self, band):
         outside = np.flatnonzero(np.abs(self.theta) > band)
-        return self.t[outside[-1] + 1]
+        return self.t[outside[-1] + 1] - self.hold
 
 
 def options(**overrides):
@@ -213,6 +217,19 @@ def test_run_start_and_settling_follow_the_torque(tmp_path, run):
     after = run.t >= 1.0
     assert summary['tilt']['max_abs_theta_rad'] == pytest.approx(np.abs(run.theta[after]).max())
     assert summary['tilt']['samples'] == after.sum()
+
+
+def test_run_starts_when_the_held_twin_is_released(tmp_path):
+    """The controller already pushes against the hand; the run starts when the twin moves."""
+    held = Run(hold=1.0)
+    held.write(tmp_path / 'held', 'mcap')
+    summary = analyse(read_bag(tmp_path / 'held'), options()).summary
+    released = held.t >= 1.0
+    assert summary['options']['run_start_s'] == pytest.approx(1.0)  # the first non-zero rate
+    assert summary['tilt']['settling_time_s'] == pytest.approx(held.settling_time(math.radians(1.0)))
+    assert summary['tilt']['samples'] == released.sum()
+    saturated = np.abs(held.torque[released]) >= MAX_TORQUE
+    assert summary['saturation']['saturated_share'] == pytest.approx(saturated.mean())
 
 
 def test_estimate_only_bag_uses_state_and_skips_rmsd(tmp_path, run):
