@@ -5,7 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from balbot_driver.encoder_protocol import EncoderLineError, format_counts, parse_counts
+from balbot_driver.emulators.encoder_board_emulator import EncoderBoardEmulator
+from balbot_driver.encoder_protocol import EncoderLineError, format_counts, parse_counts, request_counts
+from balbot_driver.serial_link import PORT_ERRORS, SerialLink
 from balbot_driver.timing import Backoff, Freshness
 from balbot_driver.wheel_odometry import RejectedReadingError, WheelOdometry
 
@@ -150,3 +152,21 @@ def test_freshness():
     assert freshness.fresh(1.049) and not freshness.fresh(1.051)
     freshness.forget()
     assert not freshness.fresh(1.0)
+
+
+def test_serial_link_survives_a_pulled_cable_and_follows_the_link(tmp_path):
+    with EncoderBoardEmulator(tmp_path / 'ttyACM0', counts=(12, -34)) as board:
+        link = SerialLink(board.link, 57600, timeout=0.1, backoff=Backoff(0.05, 0.2))
+        assert link.connect(now=0.0)
+        assert parse_counts(request_counts(link.port)) == (12, -34)
+        board.unplug()
+        with pytest.raises(PORT_ERRORS):
+            request_counts(link.port)  # termios.error from the flush, or an I/O error from the write
+        link.lost('unplugged', now=1.0)
+        assert not link.is_open and 'lost' in link.last_error
+        assert not link.connect(now=1.01)  # backoff
+        board.plug()
+        assert link.connect(now=1.06)
+        assert parse_counts(request_counts(link.port)) == (12, -34)
+        assert link.connections == 2
+        link.close()

@@ -1,18 +1,21 @@
 """A serial port that may disappear: open, notice the loss, reopen with backoff.
 
 A USB adapter that is pulled, or a board that resets, makes pyserial raise
-``serial.SerialException`` (or a bare ``OSError``) on the next read or
-write. The caller reports that with :meth:`SerialLink.lost`; the next
+``serial.SerialException``, a bare ``OSError`` or ``termios.error`` on the
+next read, write or buffer flush. The caller reports that with :meth:`SerialLink.lost`; the next
 :meth:`SerialLink.connect` after the backoff delay opens the port again,
 by name, so a udev symlink that now points to a new device is followed.
 """
+
+import termios
 
 import serial
 
 from balbot_driver.timing import Backoff
 
-#: what a vanished or unusable port raises
-PORT_ERRORS = (serial.SerialException, OSError)
+#: what a vanished or unusable port raises; pyserial lets termios.error (not an OSError) through
+#: from reset_input_buffer() and flush()
+PORT_ERRORS = (serial.SerialException, OSError, termios.error)
 
 
 class SerialLink:
