@@ -21,6 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'imu_node = balbot_driver.imu_node:main',
             'encoder_node = balbot_driver.encoder_node:main',
             'qik_node = balbot_driver.qik_node:main',
         ],
