@@ -36,7 +36,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -243,9 +243,10 @@ class Setting:
     tolerance: float = DEFAULT_TOLERANCE
     points_per_round: int = 7
 
-    def simulator(self, robot=None, control_period=None, delay_samples=None):
+    def simulator(self, control_period=None, delay_samples=None):
+        """A :class:`BatchSimulator` for this setting, optionally at another rate or delay."""
         return BatchSimulator(
-            robot or self.robot,
+            self.robot,
             control_period=control_period or self.control_period,
             physics_step=self.physics_step,
             delay_samples=self.delay_samples if delay_samples is None else delay_samples,
@@ -254,12 +255,14 @@ class Setting:
         )
 
     def angles(self, simulator, gains, battery_voltage=None):
+        """Recovery angles [rad] of ``gains`` at this setting's search resolution."""
         return recovery_angles(
             simulator, gains, self.criterion, battery_voltage, self.max_tilt, self.tolerance, self.points_per_round
         ).angle
 
     @property
     def lag(self):
+        """Actuator lag in effect [s]."""
         return self.robot.drive.actuator_time_constant if self.actuator_lag else 0.0
 
 
@@ -270,7 +273,7 @@ class Controller:
     name: str
     gain: np.ndarray
     origin: str
-    weights: tuple = field(default=None)
+    weights: tuple = None  # (q_phi, q_theta, q_phidot, q_thetadot, r) when designed by LQR
 
 
 def weight_search(setting, model, candidates=128, refinements=2, seed=0, log=print):
@@ -307,9 +310,9 @@ def weight_search(setting, model, candidates=128, refinements=2, seed=0, log=pri
         for (a, gain, radius), angle in zip(designs, angles, strict=True):
             rows.append({'stage': stage, 'log10_q': a.tolist(), 'gain': gain.tolist(), 'radius': radius,
                          'recovery_deg': math.degrees(angle)})
-        best = _better(best, designs, angles, setting.tolerance)
+        best = _pick_best(best, designs, angles, setting.tolerance)
         log(f'  weight search stage {stage}: {len(designs)} designs, {len(stable)} with a stable sampled loop, '
-            f'best so far {math.degrees(best[2]) if best else 0.0:.2f} deg')
+            f'chosen so far {math.degrees(best[2]) if best else 0.0:.2f} deg')
         if best is None:
             break
         centre, half_width = best[0], half_width / 4.0
@@ -321,7 +324,7 @@ def weight_search(setting, model, candidates=128, refinements=2, seed=0, log=pri
     return Controller(name, np.asarray(best[1]), origin, (*q, 1.0)), rows
 
 
-def _better(best, designs, angles, tolerance):
+def _pick_best(best, designs, angles, tolerance):
     """Largest recovery angle; among those within ``tolerance`` of it, the smallest sampled-loop radius.
 
     Many gains reach the same angle (the motors' limit, not K's); the most
@@ -360,7 +363,8 @@ def angle_rows(setting, simulator, model, controllers, battery_voltage=None, **l
                                      simulator.lag_time_constant, simulator.delay_samples)
         rows.append({**labels, 'controller': controller.name, 'recovery_deg': math.degrees(strict.angle[i]),
                      'no_fall_deg': math.degrees(no_fall.angle[i]), 'sampled_loop_radius': radius,
-                     'reached_max_tilt': bool(np.isnan(strict.first_failure[i]))})
+                     'reached_max_tilt': bool(np.isnan(strict.first_failure[i])),
+                     'gain_text': '[' + ', '.join(f'{k:.4g}' for k in controller.gain) + ']'})
     return rows
 
 
@@ -525,9 +529,8 @@ def parse_args(argv):
     return args
 
 
-def main(argv=None):
-    args = parse_args(argv)
-    started = time.perf_counter()
+def setting_from_args(args):
+    """(robot, linear model, :class:`Setting`) for the command-line options."""
     overrides = {}
     if args.battery_voltage is not None:
         overrides['drive.battery_voltage'] = {'value': args.battery_voltage, 'unit': 'V'}
@@ -538,12 +541,60 @@ def main(argv=None):
     setting = Setting(robot, criterion, period, args.delay_samples, not args.no_motor_limits,
                       not args.no_actuator_lag, args.physics_step, math.radians(args.max_tilt),
                       math.radians(args.tolerance))
-    extra = []
+    return robot, model, setting
+
+
+def given_controllers(args, model):
+    """Controllers from --gain and --weights."""
+    given = []
     if args.gain:
-        extra.append(Controller('given K', np.array(args.gain), '--gain'))
+        given.append(Controller('given K', np.array(args.gain), '--gain'))
     if args.weights:
-        extra.append(Controller('given weights', design_lqr(model, args.weights[:4], args.weights[4]).gain,
-                                '--weights', tuple(args.weights)))
+        design = design_lqr(model, args.weights[:4], args.weights[4])
+        given.append(Controller('given weights', design.gain, '--weights', tuple(args.weights)))
+    return given
+
+
+def map_outcomes(simulator, controllers, tilts, rates, criterion):
+    """Outcome grid per controller (for :func:`plot_maps`) and the share of each outcome."""
+    maps, fractions = {}, {}
+    for controller in controllers:
+        started = time.perf_counter()
+        codes, _amplitude = recovery_map(simulator, controller.gain, tilts, rates, criterion)
+        maps[f'{controller.name}\n{controller.origin}'] = codes
+        fractions[controller.name] = {n: float(np.mean(codes == code)) for code, n in enumerate(OUTCOME_NAMES)}
+        fractions[controller.name]['seconds'] = time.perf_counter() - started
+    return maps, fractions
+
+
+def markdown_report(summary, args):
+    """summary.md: the side-by-side table and one table per sweep."""
+    s = summary
+    report = [f"# Region of attraction: {s['parameter_set']}", '',
+              f"{s['control_rate_hz']:.0f} Hz sample-and-hold, delay {s['delay_samples']} samples, "
+              f"{s['battery_voltage_v']:.1f} V, motor limits {'on' if s['motor_limits'] else 'off'}, "
+              f"actuator lag {s['actuator_lag_s'] * 1e3:.1f} ms. Recovered: |theta| <= {args.band} deg and "
+              f'unsaturated over the last {args.dwell} s of {args.horizon} s.', '',
+              markdown_table(s['side_by_side'], [*ANGLE_COLUMNS, ('K (u = -Kx)', 'gain_text', ''),
+                                                 ('from', 'origin', '')]),
+              '', f'A recovery angle equal to --max-tilt ({args.max_tilt} deg) means at least that much.']
+    sections = (
+        ('com_sweep', 'COM sweep (Table 3 rows, paper_a1)',
+         [('m1 [g]', 'head_mass_g', '.1f'), ('L [m]', 'com_height_m', '.4f')]),
+        ('voltage_sweep', 'Battery voltage', [('V', 'battery_voltage_v', '.1f')]),
+        ('timing_sweep', 'Control rate and delay',
+         [('rate [Hz]', 'control_rate_hz', '.0f'), ('delay [samples]', 'delay_samples', 'd')]),
+    )
+    for key, title, columns in sections:
+        if s[key]:
+            report += ['', f'## {title}', '', markdown_table(s[key], [*columns, *ANGLE_COLUMNS])]
+    return '\n'.join(report) + '\n'
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    started = time.perf_counter()
+    robot, model, setting = setting_from_args(args)
     print(f'{robot.name}: {1.0 / setting.control_period:.0f} Hz, delay {setting.delay_samples}, '
           f'{robot.drive.battery_voltage:.1f} V, motor limits {"on" if setting.motor_limits else "off"}, '
           f'lag {setting.lag * 1e3:.1f} ms')
@@ -551,28 +602,21 @@ def main(argv=None):
     if args.search_candidates > 0:
         print('LQR weight search (Q = diag(10^a), R = 1):')
         best, search_rows = weight_search(setting, model, candidates=args.search_candidates)
-    controllers = controllers_for(robot, model, extra + ([best] if best else []))
+    controllers = controllers_for(robot, model, given_controllers(args, model) + ([best] if best else []))
     simulator = setting.simulator()
     side_by_side = angle_rows(setting, simulator, model, controllers)
     for row, controller in zip(side_by_side, controllers, strict=True):
         row['gain'] = controller.gain.tolist()
-        row['gain_text'] = '[' + ', '.join(f'{k:.4g}' for k in controller.gain) + ']'
         row['origin'] = controller.origin
 
     args.out.mkdir(parents=True, exist_ok=True)
     tilts = np.radians(np.linspace(-args.map_range[0], args.map_range[0], args.map_size[0]))
     rates = np.radians(np.linspace(-args.map_range[1], args.map_range[1], args.map_size[1]))
-    maps, map_fractions = {}, {}
-    for controller in controllers:
-        map_started = time.perf_counter()
-        codes, _amplitude = recovery_map(simulator, controller.gain, tilts, rates, criterion)
-        maps[f'{controller.name}\n{controller.origin}'] = codes
-        map_fractions[controller.name] = {n: float(np.mean(codes == code)) for code, n in enumerate(OUTCOME_NAMES)}
-        map_fractions[controller.name]['seconds'] = time.perf_counter() - map_started
+    maps, map_fractions = map_outcomes(simulator, controllers, tilts, rates, setting.criterion)
     plot_maps(maps, tilts, rates, args.out / 'map.png')
 
-    com_rows = com_sweep(setting, max(16, args.search_candidates // 4)) if 'com' in args.sweeps else []
     sweep_controllers = [controllers[0]] + ([best] if best else [])
+    com_rows = com_sweep(setting, max(16, args.search_candidates // 4)) if 'com' in args.sweeps else []
     voltage_rows = voltage_sweep(setting, model, sweep_controllers) if 'voltage' in args.sweeps else []
     timing_rows = timing_sweep(setting, model, sweep_controllers) if 'timing' in args.sweeps else []
     if args.sweeps:
@@ -587,33 +631,17 @@ def main(argv=None):
         'motor_limits': setting.motor_limits, 'actuator_lag_s': setting.lag, 'physics_step_s': simulator.physics_step,
         'criterion': {'band_deg': args.band, 'horizon_s': args.horizon, 'dwell_s': args.dwell,
                       'tolerance_deg': args.tolerance},
-        'side_by_side': side_by_side, 'map': {'tilt_deg': np.degrees(tilts).tolist(),
-                                              'rate_deg_s': np.degrees(rates).tolist(), 'fractions': map_fractions},
+        'side_by_side': side_by_side,
+        'map': {'tilt_deg': np.degrees(tilts).tolist(), 'rate_deg_s': np.degrees(rates).tolist(),
+                'fractions': map_fractions},
         'com_sweep': com_rows, 'voltage_sweep': voltage_rows, 'timing_sweep': timing_rows,
         'seconds': time.perf_counter() - started,
     }
     (args.out / 'summary.json').write_text(json.dumps(summary, indent=1))
-    report = [f'# Region of attraction: {robot.name}', '',
-              f'{summary["control_rate_hz"]:.0f} Hz sample-and-hold, delay {setting.delay_samples} samples, '
-              f'{robot.drive.battery_voltage:.1f} V, motor limits {"on" if setting.motor_limits else "off"}, '
-              f'actuator lag {setting.lag * 1e3:.1f} ms. Recovered: |theta| <= {args.band} deg and unsaturated over '
-              f'the last {args.dwell} s of {args.horizon} s.', '',
-              markdown_table(side_by_side, [*ANGLE_COLUMNS, ('K (u = -Kx)', 'gain_text', ''), ('from', 'origin', '')]),
-              '', f'A recovery angle equal to --max-tilt ({args.max_tilt} deg) means at least that much.']
-    if com_rows:
-        report += ['', '## COM sweep (Table 3 rows, paper_a1)', '',
-                   markdown_table(com_rows, [('m1 [g]', 'head_mass_g', '.1f'), ('L [m]', 'com_height_m', '.4f'),
-                                             *ANGLE_COLUMNS])]
-    if voltage_rows:
-        report += ['', '## Battery voltage', '',
-                   markdown_table(voltage_rows, [('V', 'battery_voltage_v', '.1f'), *ANGLE_COLUMNS])]
-    if timing_rows:
-        report += ['', '## Control rate and delay', '',
-                   markdown_table(timing_rows, [('rate [Hz]', 'control_rate_hz', '.0f'),
-                                                ('delay [samples]', 'delay_samples', 'd'), *ANGLE_COLUMNS])]
-    (args.out / 'summary.md').write_text('\n'.join(report) + '\n')
-    print('\n'.join(report))
-    print(f'\nwritten to {args.out}/ (summary.md, summary.json, *.csv, map.png'
+    report = markdown_report(summary, args)
+    (args.out / 'summary.md').write_text(report)
+    print(report)
+    print(f'written to {args.out}/ (summary.md, summary.json, *.csv, map.png'
           f'{", sweeps.png" if args.sweeps else ""}) in {summary["seconds"]:.0f} s')
 
 
