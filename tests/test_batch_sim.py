@@ -154,3 +154,17 @@ def test_physics_step_divides_the_control_period(robot):
     simulator = BatchSimulator(robot, control_period=0.005, physics_step=0.0012)
     assert simulator.substeps == 5 and simulator.physics_step == pytest.approx(0.001)
     assert BatchSimulator(robot, control_period=0.001, physics_step=0.001).substeps == 1
+
+
+def test_saturation_flags_the_cap_and_the_motor_clip(robot):
+    gain = np.array([0.0, -1.0, 0.0, 0.0])  # u = θ [N·m per rad]
+    starts = np.zeros((3, 4))
+    starts[:, 1] = [0.01, 0.05, 0.5]  # 0.01 N·m: free; 0.05 N·m: under the cap, over 2 × stall at 1.5 V
+    low_voltage = BatchSimulator(robot, actuator_lag=False)
+    flags = low_voltage.run(starts, gain, 0.005, battery_voltage=1.5).saturated[0]
+    assert flags.tolist() == [False, True, True]
+    # A cap below the motors' reach: only the cap can be what limits.
+    capped_robot = params.load('mr_struggles_v1_1', {'drive.torque_limit': {'value': 0.02, 'unit': 'N*m'}})
+    flags = BatchSimulator(capped_robot, actuator_lag=False).run(starts, gain, 0.005).saturated[0]
+    assert flags.tolist() == [False, True, True]
+    assert not BatchSimulator(robot, motor_limits=False).run(starts, gain, 0.005).saturated.any()

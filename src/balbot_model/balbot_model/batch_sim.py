@@ -157,11 +157,14 @@ class BatchSimulator:
             commanded[k] = command
             pending.append(command)
             held = pending.popleft()
+            capped = False
             if self.motor_limits:
-                held = capped_torque(held, self.drive)
+                held, uncapped = capped_torque(held, self.drive), held
+                capped = held != uncapped
             lagged = lag_step(lagged, held, 0.0, self.lag_time_constant)  # without a lag it jumps to the command
             applied[k] = self.wheel_torque(state, lagged, voltage)
-            saturated[k] = self.motor_limits & ~np.isclose(applied[k], lagged, rtol=1e-9, atol=1e-12)
+            clipped = self.motor_limits & ~np.isclose(applied[k], lagged, rtol=1e-9, atol=1e-12)
+            saturated[k] = capped | clipped
             with np.errstate(over='ignore', invalid='ignore'):  # a diverging loop ends non-finite: fallen
                 for _ in range(self.substeps):
                     state, lagged = self.step(state, lagged, held, voltage)
