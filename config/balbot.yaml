@@ -6,3 +6,54 @@
     # A parameter set shipped in balbot_model (paper_a1, mr_struggles_v1_1,
     # simulink_a2) or a path to a parameter YAML (e.g. one from calibrate).
     parameter_set: mr_struggles_v1_1
+
+# Tuned for the motors the robot has (see README, "Why the real robot balanced
+# only within ±2°"). The paper's Q = I4, R = 1 asks for ~100x the torque two
+# A-Max 16 give at 6 V and chatters between the limits; these weights keep
+# the loop linear for small tilts.
+/**/lqr_node:
+  ros__parameters:
+    state_weights: [0.000001, 0.001, 0.00001, 0.00001]   # [phi, theta, phi_dot, theta_dot]
+    input_weight: 1.0
+
+# The paper's R = 0.342 deg^2 is the accelerometer's static error (§6.1). In
+# motion the accelerometer also reads the wheel acceleration R*phi_ddot, tens
+# of degrees at each torque reversal, so the filter trusts the gyro more:
+# R x100, Q_angle /100. Values in rad^2 and (rad/s)^2.
+/**/kalman_node:
+  ros__parameters:
+    angle_process_variance: 1.0662e-07    # 0.00035 deg^2 per 5 ms
+    bias_process_variance: 2.1324e-07     # 0.0007 (deg/s)^2 per 5 ms (eq. 45)
+    angle_measurement_variance: 1.04179e-02  # 34.2 deg^2
+
+# Hardware drivers (balbot_driver): on the robot they replace sim_node. Only
+# what depends on the wiring is here; see README "On the robot: drivers".
+/**/imu_node:
+  ros__parameters:
+    bus: 1                  # /dev/i2c-1, the Raspberry Pi's GPIO 2/3 header bus
+    address: 104            # 0x68 with AD0 low (105 = 0x69 with AD0 high)
+    gyro_range: 250         # deg/s: 131 LSB/(deg/s), as in the paper (§2.2.3)
+    accel_range: 2          # g
+    dlpf: 3                 # 44 Hz accel / 42 Hz gyro low-pass
+    sample_rate_divider: 0  # the chip samples at 1 kHz; imu_node reads at 1/control_period
+    calibration_samples: 0  # kalman_node averages the gyro offset at start-up
+/**/encoder_node:
+  ros__parameters:
+    port: /dev/ttyACM0      # Arduino with ROSArduinoBridge firmware (or a udev name, e.g. /dev/balbot_encoders)
+    baud: 57600
+    rate: 100.0             # Hz
+    left_sign: 1            # flip to -1 if rolling forward counts down
+    right_sign: 1
+    startup_delay: 2.0      # s: an Arduino resets when its port opens
+/**/qik_node:
+  ros__parameters:
+    port: /dev/serial0      # Raspberry Pi UART on GPIO 14/15 (or /dev/ttyAMA0)
+    baud: 38400
+    protocol: compact
+    crc: false              # true when the CRC jumper is fitted
+    left_motor: M0
+    left_sign: 1            # flip to -1 if a positive torque drives that wheel backward
+    right_sign: 1
+    pwm_mode: 1             # 8-bit, 15.7 kHz
+    serial_timeout: 0.262   # s: the Qik stops the motors if this host goes quiet
+    cmd_timeout: 0.05       # s: stale wheel_torque brakes

@@ -56,7 +56,9 @@ class NodeProcess:
         self._log.close()
 
     def output(self):
-        self._log.flush()
+        """Everything the node printed so far."""
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text()
 
 

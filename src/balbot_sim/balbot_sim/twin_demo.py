@@ -22,7 +22,7 @@ STARTUP_TIMEOUT = 30.0  # s for discovery and gyro calibration
 def parse_arguments(argv):
     parser = argparse.ArgumentParser(prog='twin_demo', description=__doc__.splitlines()[0])
     parser.add_argument('--duration', type=float, default=12.0, help='seconds after release (default %(default)s)')
-    parser.add_argument('--tilt-deg', type=float, default=3.0, help='initial tilt [deg] (default %(default)s)')
+    parser.add_argument('--tilt-deg', type=float, default=5.0, help='initial tilt [deg] (default %(default)s)')
     parser.add_argument('--push-force', type=float, default=0.15, help='push [N] (default %(default)s)')
     parser.add_argument('--push-duration', type=float, default=0.1, help='push length [s] (default %(default)s)')
     parser.add_argument('--push-at', type=float, default=4.0, help='seconds after release (default %(default)s)')
@@ -32,10 +32,16 @@ def parse_arguments(argv):
 
 
 class Operator:
-    """The person at the robot: waits for the estimator, lets go, pushes."""
+    """The person at the robot: waits until the whole chain runs, lets go, pushes.
+
+    Discovery between processes takes seconds on a loaded machine, so "the
+    chain runs" means: the estimator publishes ``state``, the controller
+    answers it on ``wheel_torque``, and the twin reports fresh commands.
+    """
 
     def __init__(self):
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import qos_profile_sensor_data
         from sensor_msgs.msg import JointState
 
@@ -43,10 +49,25 @@ class Operator:
         self.rclpy = rclpy
         self.node = rclpy.create_node('twin_demo_operator')
         self.states = 0
+        self.torques = 0
+        self.twin_commanded = False
         self.node.create_subscription(JointState, 'state', self.on_state, qos_profile_sensor_data)
+        self.node.create_subscription(JointState, 'wheel_torque', self.on_torque, qos_profile_sensor_data)
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self.on_diagnostics, 10)
 
     def on_state(self, message):
         self.states += 1
+
+    def on_torque(self, message):
+        self.torques += 1
+
+    def on_diagnostics(self, message):
+        for status in message.status:
+            if status.hardware_id == 'balbot_sim':
+                self.twin_commanded = any(v.key == 'command' and v.value == 'fresh' for v in status.values)
+
+    def chain_running(self):
+        return self.states >= 50 and self.torques >= 50 and self.twin_commanded
 
     def spin_for(self, seconds):
         deadline = time.monotonic() + seconds
@@ -55,9 +76,9 @@ class Operator:
 
     def wait_for_estimator(self, processes):
         deadline = time.monotonic() + STARTUP_TIMEOUT
-        while self.states < 50:
+        while not self.chain_running():
             if time.monotonic() > deadline or not all(p.alive() for p in processes):
-                raise RuntimeError('the estimator did not start publishing state; see the node logs: '
+                raise RuntimeError('the estimator, controller and twin did not connect; see the node logs: '
                                    + ', '.join(str(p.log_path) for p in processes))
             self.spin_for(0.1)
 
@@ -96,7 +117,7 @@ def run_twin(arguments):
     nodes = [twin, estimator, controller]
     operator = Operator()
     try:
-        print(f'[twin] waiting for the estimator to calibrate (robot held at {arguments.tilt_deg} deg)', flush=True)
+        print(f'[twin] holding the robot at {arguments.tilt_deg} deg while the gyro calibrates', flush=True)
         operator.wait_for_estimator(nodes + [recorder])
         operator.trigger('sim/release')
         print('[twin] released', flush=True)

@@ -1,0 +1,142 @@
+"""The [θ, bias] Kalman filter and the balance-state estimator, without ROS."""
+
+import math
+
+import numpy as np
+import pytest
+
+from balbot_estimator.balance_state import BalanceStateEstimator
+from balbot_estimator.gyro_calibration import GyroCalibrator
+from balbot_estimator.imu_axes import ImuAxes
+from balbot_estimator.tilt_kalman import TiltKalman
+from balbot_model import params
+from balbot_model.health import Health
+
+PERIOD = 0.005
+GRAVITY = 9.81
+ACCEL_STD = GRAVITY * math.radians(math.sqrt(0.342))  # §6.1: the tilt error variance is 0.342 deg²
+GYRO_STD = math.radians(0.1)  # A.2
+
+
+def paper_filter():
+    estimator = params.load('mr_struggles_v1_1').estimator
+    return TiltKalman(estimator.angle_process_variance, estimator.bias_process_variance,
+                      estimator.angle_measurement_variance, PERIOD)
+
+
+def still_imu(angle, rate_offset, rng, accel_std=ACCEL_STD, gyro_std=GYRO_STD):
+    """One IMU sample of a robot held at ``angle`` (REP-103 axes)."""
+    rate = np.array([0.0, rate_offset, 0.0]) + rng.normal(0.0, gyro_std, 3)
+    accel = np.array([-GRAVITY * math.sin(angle), 0.0, GRAVITY * math.cos(angle)]) + rng.normal(0.0, accel_std, 3)
+    return rate, accel
+
+
+def test_estimate_converges_to_a_constant_angle_under_the_papers_noise():
+    rng = np.random.default_rng(1)
+    kalman, axes, truth = paper_filter(), ImuAxes(), math.radians(4.0)
+    kalman.initialize(0.0, 0.0)
+    errors, raw_errors = [], []
+    for _ in range(2000):
+        rate, accel = still_imu(truth, 0.0, rng)
+        kalman.step(PERIOD, axes.pitch_rate(rate), axes.accel_tilt(accel))
+        errors.append(kalman.angle - truth)
+        raw_errors.append(axes.accel_tilt(accel) - truth)
+    settled, raw = np.array(errors[1000:]), np.array(raw_errors[1000:])
+    assert abs(settled.mean()) < math.radians(0.1)
+    assert settled.std() < 0.5 * raw.std()  # smoother than the accelerometer alone
+
+
+def test_bias_converges_to_an_injected_gyro_offset():
+    rng = np.random.default_rng(2)
+    kalman, axes, offset = paper_filter(), ImuAxes(), math.radians(2.87)  # §6.1
+    kalman.initialize(0.0, 0.0)
+    for _ in range(6000):
+        rate, accel = still_imu(0.0, offset, rng)
+        kalman.step(PERIOD, axes.pitch_rate(rate), axes.accel_tilt(accel))
+    assert kalman.bias == pytest.approx(offset, abs=math.radians(0.1))
+
+
+def test_imu_axes_for_an_imu_mounted_upside_down_and_turned():
+    # IMU z down, y forward: forward = +y, up = -z, pitch about -x.
+    axes = ImuAxes(forward='+y', up='-z', pitch='-x')
+    angle = math.radians(7.0)
+    accel = np.array([0.0, -GRAVITY * math.sin(angle), -GRAVITY * math.cos(angle)])
+    assert axes.accel_tilt(accel) == pytest.approx(angle)
+    assert axes.pitch_rate(np.array([-0.3, 0.0, 0.0])) == pytest.approx(0.3)
+    with pytest.raises(ValueError, match='three different axes'):
+        ImuAxes(forward='+x', up='+x', pitch='+y')
+    with pytest.raises(ValueError, match='must be one of'):
+        ImuAxes(forward='+w')
+
+
+def test_gyro_calibration_restarts_when_the_robot_moves():
+    calibrator = GyroCalibrator(samples=50)
+    rng = np.random.default_rng(3)
+    for i in range(50):
+        calibrator.add([0.0, 0.5 * math.sin(i / 5.0), 0.0], 0.0)  # rocking, not still
+    assert not calibrator.done and calibrator.restarts == 1
+    for _ in range(50):
+        calibrator.add([0.01, 0.05 + rng.normal(0, 1e-3), -0.02], 0.1)
+    assert calibrator.done
+    np.testing.assert_allclose(calibrator.offset, [0.01, 0.05, -0.02], atol=1e-3)
+    assert calibrator.tilt == pytest.approx(0.1)
+
+
+def make_estimator(**kwargs):
+    health = Health()
+    estimator = BalanceStateEstimator(paper_filter(), ImuAxes(), health, **kwargs)
+    return estimator, health
+
+
+def feed(estimator, stamps, angle=0.0, wheel=0.3, offset=0.0, rng=None):
+    rng = rng or np.random.default_rng(0)
+    states = []
+    for stamp in stamps:
+        estimator.on_wheels(stamp, [wheel, wheel], [0.0, 0.0])
+        states.append(estimator.on_imu(stamp, *still_imu(angle, offset, rng)))
+    return states
+
+
+def test_state_forms_phi_from_the_relative_encoder_angle_plus_theta():
+    estimator, health = make_estimator(calibration_samples=100)
+    states = feed(estimator, np.arange(1500) * PERIOD, angle=math.radians(3.0), wheel=0.3, offset=0.05)
+    assert all(s is None for s in states[:100])  # calibrating: no state, so no torque
+    last = states[-1]
+    assert last.theta == pytest.approx(math.radians(3.0), abs=math.radians(0.4))
+    assert last.phi == pytest.approx(0.3 + last.theta, abs=1e-12)  # φ = ψ + θ
+    assert last.bias == pytest.approx(0.05, abs=0.005)
+    assert health.total_rejected == 0
+
+
+@pytest.mark.parametrize(
+    ('bad', 'reason'),
+    [
+        (lambda e, t: e.on_imu(t, [math.nan, 0, 0], [0, 0, 9.81]), 'imu_not_finite'),
+        (lambda e, t: e.on_imu(t, [0, 0, 0], [math.inf, 0, 9.81]), 'imu_not_finite'),
+        (lambda e, t: e.on_imu(t, [0, 100.0, 0], [0, 0, 9.81]), 'imu_absurd_rate'),
+        (lambda e, t: e.on_imu(t, [0, 0, 0], [0, 0, 0]), 'imu_absurd_accel'),
+        (lambda e, t: e.on_imu(t - PERIOD, [0, 0, 0], [0, 0, 9.81]), 'imu_duplicate_stamp'),
+        (lambda e, t: e.on_imu(t - 10 * PERIOD, [0, 0, 0], [0, 0, 9.81]), 'imu_out_of_order'),
+        (lambda e, t: e.on_wheels(t, [math.nan, 0.0], [0.0, 0.0]), 'wheels_not_finite'),
+        (lambda e, t: e.on_wheels(t - 10 * PERIOD, [0.0, 0.0], [0.0, 0.0]), 'wheels_out_of_order'),
+    ],
+)
+def test_bad_samples_are_rejected_counted_and_survived(bad, reason):
+    estimator, health = make_estimator(calibration_samples=0)
+    stamps = np.arange(50) * PERIOD
+    feed(estimator, stamps)
+    before = estimator.kalman.angle
+    assert bad(estimator, stamps[-1] + PERIOD) is None
+    assert health.rejected[reason] == 1
+    assert estimator.kalman.angle == before  # the rejected sample changed nothing
+    later = feed(estimator, stamps[-1] + PERIOD * np.arange(1, 20))
+    assert later[-1] is not None and math.isfinite(later[-1].theta)
+
+
+def test_stale_wheels_give_no_state():
+    estimator, health = make_estimator(calibration_samples=0, wheel_timeout=0.1)
+    feed(estimator, np.arange(20) * PERIOD)
+    rng = np.random.default_rng(5)
+    states = [estimator.on_imu(0.1 + k * PERIOD, *still_imu(0.0, 0.0, rng)) for k in range(40)]
+    assert states[0] is not None and states[-1] is None
+    assert health.rejected['wheels_stale'] > 0
