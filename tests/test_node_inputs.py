@@ -1,0 +1,127 @@
+"""Bad input to the running nodes: rejected, counted in diagnostics, survived."""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Imu, JointState
+
+
+def latest_values(probe, hardware_id, timeout=15.0):
+    """Key-values of the newest DiagnosticStatus from ``hardware_id``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for _, array in reversed(probe.received('diagnostics')):
+            for status in array.status:
+                if status.hardware_id == hardware_id:
+                    return {v.key: v.value for v in status.values}
+        time.sleep(0.1)
+    raise TimeoutError(f'no diagnostics from {hardware_id}')
+
+
+def wait_until(condition, timeout=15.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def imu_message(seconds, rate_y=0.0, accel=(0.0, 0.0, 9.81)):
+    message = Imu()
+    message.header.stamp.sec, message.header.stamp.nanosec = int(seconds), int((seconds % 1) * 1e9)
+    message.angular_velocity.y = rate_y
+    message.linear_acceleration.x, message.linear_acceleration.y, message.linear_acceleration.z = accel
+    return message
+
+
+def wheels_message(seconds, angle=0.2):
+    message = JointState()
+    message.header.stamp.sec, message.header.stamp.nanosec = int(seconds), int((seconds % 1) * 1e9)
+    message.name = ['left_wheel_joint', 'right_wheel_joint']
+    message.position = [angle, angle]
+    message.velocity = [0.0, 0.0]
+    return message
+
+
+def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
+    nodes('balbot_estimator.kalman_node', params={'calibration_samples': 0})
+    probe.subscribe('diagnostics', DiagnosticArray, qos=10)
+    probe.subscribe('state', JointState)
+    imu = probe.node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+    wheels = probe.node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
+    assert wait_until(lambda: imu.get_subscription_count() > 0 and wheels.get_subscription_count() > 0)
+    start = 1000.0
+    for k in range(200):  # 1 s of good data, then the bad samples, then good again
+        wheels.publish(wheels_message(start + k * 0.005))
+        imu.publish(imu_message(start + k * 0.005))
+        time.sleep(0.004)
+    last = start + 199 * 0.005
+    imu.publish(imu_message(last + 0.005, rate_y=math.nan))
+    imu.publish(imu_message(last))  # duplicate stamp
+    imu.publish(imu_message(last - 0.5))  # out of order
+    imu.publish(imu_message(last + 0.006, accel=(0.0, 0.0, 0.0)))  # no gravity: absurd
+    for k in range(2, 100):
+        wheels.publish(wheels_message(last + k * 0.005))
+        imu.publish(imu_message(last + k * 0.005))
+        time.sleep(0.004)
+
+    assert wait_until(lambda: 'rejected_imu_absurd_accel' in latest_values(probe, 'balbot_estimator'))
+    values = latest_values(probe, 'balbot_estimator')
+    for reason in ('imu_not_finite', 'imu_duplicate_stamp', 'imu_out_of_order', 'imu_absurd_accel'):
+        assert values[f'rejected_{reason}'] == '1', values
+    states = probe.received('state')
+    assert all(math.isfinite(m.position[1]) for _, m in states)
+    assert max(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in states) > last + 0.1  # still running
+    assert abs(states[-1][1].position[0] - 0.2) < 0.01  # φ = ψ + θ with θ ≈ 0
+
+
+def set_parameter(probe, node, name, value):
+    request = SetParameters.Request()
+    kind = ParameterType.PARAMETER_DOUBLE_ARRAY if isinstance(value, list) else ParameterType.PARAMETER_DOUBLE
+    parameter_value = ParameterValue(type=kind)
+    if isinstance(value, list):
+        parameter_value.double_array_value = value
+    else:
+        parameter_value.double_value = value
+    request.parameters = [Parameter(name=name, value=parameter_value)]
+    return probe.call(SetParameters, f'{node}/set_parameters', request).results[0]
+
+
+def test_lqr_node_redesigns_k_at_run_time_and_refuses_bad_weights(nodes, probe):
+    nodes('balbot_controller.lqr_node')
+    probe.subscribe('diagnostics', DiagnosticArray, qos=10)
+    before = latest_values(probe, 'balbot_controller')['gain']
+
+    refused = set_parameter(probe, 'lqr_node', 'state_weights', [1.0, -1.0, 1.0, 1.0])
+    assert not refused.successful and '>= 0' in refused.reason
+    refused = set_parameter(probe, 'lqr_node', 'input_weight', 0.0)
+    assert not refused.successful and '> 0' in refused.reason
+
+    accepted = set_parameter(probe, 'lqr_node', 'state_weights', [1.0, 1.0, 1.0, 1.0])
+    assert accepted.successful
+    probe.clear('diagnostics')
+    after = latest_values(probe, 'balbot_controller')['gain']
+    assert after != before
+    assert after.startswith('[-1.0, -104.43')  # Q = I4, R = 1 on mr_struggles_v1_1
+
+
+def test_sim_node_rejects_bad_torque_commands(nodes, probe):
+    nodes('balbot_sim.sim_node', params={'hold_time': -1.0})
+    probe.subscribe('diagnostics', DiagnosticArray, qos=10)
+    torque = probe.node.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data)
+    assert wait_until(lambda: torque.get_subscription_count() > 0)
+    bad = JointState(name=['left_wheel_joint', 'right_wheel_joint'], effort=[math.inf, 0.0])
+    unnamed = JointState(name=['wheel'], effort=[0.01])
+    for _ in range(5):
+        torque.publish(bad)
+        torque.publish(unnamed)
+        time.sleep(0.05)
+    assert wait_until(lambda: latest_values(probe, 'balbot_sim').get('rejected_torque_names') == '5')
+    values = latest_values(probe, 'balbot_sim')
+    assert values['rejected_torque_not_finite'] == '5'
+    assert values['applied_torque'] == '0'
