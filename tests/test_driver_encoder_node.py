@@ -11,6 +11,7 @@ from test_driver_support import level, values, wait_for_status, wait_until, watc
 from balbot_driver.emulators.encoder_board_emulator import EncoderBoardEmulator
 
 NODE = 'balbot_driver.encoder_node'
+NAME = 'encoders_under_test'  # not encoder_node: the robot's /**/encoder_node section would override -p
 COUNTS_PER_WHEEL_REV = 512 * 9.1  # Table 2
 FAST = {'startup_delay': 0.0, 'rate': 50.0, 'reply_timeout': 0.015}
 
@@ -40,7 +41,7 @@ def joint_messages(probe, since=0.0):
 def test_counts_become_radians_and_rates(nodes, probe, board):
     encoders = board(counts=(2330, -4659))
     probe.subscribe('joint_states', JointState)
-    nodes(NODE, params={'port': encoders.link, 'right_sign': -1, **FAST})
+    nodes(NODE, name=NAME, params={'port': encoders.link, 'right_sign': -1, **FAST})
     first = probe.wait_for('joint_states', count=5)[-1][1]
     assert list(first.name) == ['left_wheel_joint', 'right_wheel_joint']
     # 2330 of 4659.2 counts per turn is 3.1422 rad; the right wheel counts down going forward.
@@ -70,12 +71,12 @@ def test_garbage_partial_missing_lines_and_jumps_are_rejected_and_counted(nodes,
     encoders = board(counts=(1000, 1000), rates=(500.0, 500.0))
     probe.subscribe('joint_states', JointState)
     watch_diagnostics(probe)
-    node = nodes(NODE, params={'port': encoders.link, **FAST})
+    node = nodes(NODE, name=NAME, params={'port': encoders.link, **FAST})
     probe.wait_for('joint_states', count=5)
     for fault, replies in (('garbage', 3), ('partial', 2), ('drop', 2), ('jump', 1)):
         encoders.inject(fault, replies)
     status = wait_for_status(
-        probe, 'encoder_node', lambda s: 'rejected_counter_jump' in values(s) and not encoders.faults, what='rejections'
+        probe, NAME, lambda s: 'rejected_counter_jump' in values(s) and not encoders.faults, what='rejections'
     )
     counted = values(status)
     assert [
@@ -98,11 +99,11 @@ def test_angles_continue_across_a_reconnect(nodes, probe, board):
     encoders = board(counts=(20000, -20000), rates=(500.0, -500.0), reset_on_plug=True)
     probe.subscribe('joint_states', JointState)
     watch_diagnostics(probe)
-    node = nodes(NODE, params={'port': encoders.link, **FAST})
+    node = nodes(NODE, name=NAME, params={'port': encoders.link, **FAST})
     probe.wait_for('joint_states', count=10)
 
     encoders.unplug()  # cable pulled; the board restarts from zero when it comes back
-    status = wait_for_status(probe, 'encoder_node', lambda s: level(s) == 2, what='loss reported')
+    status = wait_for_status(probe, NAME, lambda s: level(s) == 2, what='loss reported')
     assert encoders.link in status.message
     time.sleep(0.5)
     before = joint_messages(probe)[-1]
@@ -114,14 +115,14 @@ def test_angles_continue_across_a_reconnect(nodes, probe, board):
     assert after[0].position[0] - before.position[0] == pytest.approx(0.0, abs=0.1)
     assert after[0].position[1] - before.position[1] == pytest.approx(0.0, abs=0.1)
     assert after[-1].velocity[0] == pytest.approx(500 / COUNTS_PER_WHEEL_REV * 2 * math.pi, rel=0.1)
-    status = wait_for_status(probe, 'encoder_node', lambda s: level(s) == 0, what='healthy again')
+    status = wait_for_status(probe, NAME, lambda s: level(s) == 0, what='healthy again')
     assert values(status)['connections'] == '2'
     assert f'lost {encoders.link} at 57600 baud' in node.output()
 
 
 def test_a_silent_board_and_an_absent_port_are_errors_not_crashes(nodes, probe, board, tmp_path):
     encoders = board()
-    encoders.inject('drop', 100)  # two seconds of silence at 50 Hz
+    encoders.inject('drop', 400)  # eight seconds of silence at 50 Hz: diagnostics (1 Hz) must see it
     watch_diagnostics(probe)
     silent = nodes(NODE, name='silent_encoders', params={'port': encoders.link, 'silence_timeout': 0.3, **FAST})
     absent = nodes(NODE, name='absent_encoders', params={'port': str(tmp_path / 'ttyACM9'), **FAST})
@@ -129,5 +130,5 @@ def test_a_silent_board_and_an_absent_port_are_errors_not_crashes(nodes, probe, 
     assert status.message.startswith(f'no valid counts from the encoder board on {encoders.link}')
     status = wait_for_status(probe, 'absent_encoders', lambda s: level(s) == 2, what='absence reported')
     assert status.message.startswith(f'cannot open {tmp_path / "ttyACM9"} at 57600 baud')
-    wait_for_status(probe, 'silent_encoders', lambda s: level(s) != 2, timeout=20.0, what='board answering again')
+    wait_for_status(probe, 'silent_encoders', lambda s: level(s) != 2, timeout=30.0, what='board answering again')
     assert silent.alive() and absent.alive()

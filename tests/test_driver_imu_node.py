@@ -17,6 +17,7 @@ from test_driver_support import level, values, wait_for_status, wait_until, watc
 from balbot_driver.emulators.mpu6050_emulator import read_log
 
 NODE = 'balbot_driver.imu_node'
+NAME = 'imu_under_test'  # not imu_node: the robot's /**/imu_node section would override -p
 G = 9.80665
 # gyro range [deg/s], accel range [g], GYRO_CONFIG, ACCEL_CONFIG, LSB per deg/s, LSB per g (RM-MPU-6000A)
 RANGES = [
@@ -55,7 +56,7 @@ def test_register_setup_and_scaling_per_range(
     emulator, log = scenario(tmp_path, samples=[raw])
     probe.subscribe('imu/data_raw', Imu)
     settings = {'gyro_range': gyro_range, 'accel_range': accel_range, 'dlpf': 3, 'sample_rate_divider': 4}
-    node = nodes(NODE, params={**emulator, **settings})
+    node = nodes(NODE, name=NAME, params={**emulator, **settings})
     messages = [message for _, message in probe.wait_for('imu/data_raw', count=5)]
     first = messages[0]
     accel = first.linear_acceleration
@@ -104,7 +105,7 @@ def test_io_errors_are_retried_and_no_bad_sample_is_published(nodes, probe, tmp_
     emulator, log = scenario(tmp_path, samples=samples, fail_reads=sorted(failing))
     probe.subscribe('imu/data_raw', Imu)
     watch_diagnostics(probe)
-    node = nodes(NODE, params=emulator)
+    node = nodes(NODE, name=NAME, params=emulator)
     wait_until(lambda: len(probe.received('imu/data_raw')) > 400, what='400 samples')
     received = [gyro_z_index(message) for _, message in probe.received('imu/data_raw')]
     numbers = [round(value) - 1 for value in received]  # burst read number = raw value - 1
@@ -114,7 +115,7 @@ def test_io_errors_are_retried_and_no_bad_sample_is_published(nodes, probe, tmp_
     assert all(b > a for a, b in zip(numbers, numbers[1:], strict=False))  # no repeats, no zeros (-1)
     good = set(range(numbers[0], numbers[-1] + 1)) - failing  # from the first one discovery let through
     assert len(set(numbers) & good) >= 0.95 * len(good)  # the rest arrived (best-effort DDS may drop a few)
-    status = wait_for_status(probe, 'imu_node', lambda s: values(s).get('rejected_io_error') == '8', what='count')
+    status = wait_for_status(probe, NAME, lambda s: values(s).get('rejected_io_error') == '8', what='count')
     assert level(status) == 1  # rejections are a warning; the node keeps going
     failed_reads = [entry['number'] for entry in read_log(log) if entry['op'] == 'burst_read' and not entry['ok']]
     assert set(failed_reads) == failing
@@ -122,13 +123,13 @@ def test_io_errors_are_retried_and_no_bad_sample_is_published(nodes, probe, tmp_
 
 
 def test_sustained_failure_is_an_error_state_then_set_up_again(nodes, probe, tmp_path):
-    emulator, log = scenario(tmp_path, bus_down=[[0.5, 2.0]])
+    emulator, log = scenario(tmp_path, bus_down=[[0.5, 4.0]])  # long enough for 1 Hz diagnostics to see it
     probe.subscribe('imu/data_raw', Imu)
     watch_diagnostics(probe)
-    node = nodes(NODE, params={**emulator, 'io_error_timeout': 0.2})
-    status = wait_for_status(probe, 'imu_node', lambda s: level(s) == 2, what='error state')
+    node = nodes(NODE, name=NAME, params={**emulator, 'io_error_timeout': 0.2})
+    status = wait_for_status(probe, NAME, lambda s: level(s) == 2, what='error state')
     assert 'reads failing' in status.message or 'no MPU-6050 answers' in status.message
-    recovered = wait_for_status(probe, 'imu_node', lambda s: level(s) < 2, what='recovered')
+    recovered = wait_for_status(probe, NAME, lambda s: level(s) < 2, what='recovered')
     before = len(probe.received('imu/data_raw'))
     wait_until(lambda: len(probe.received('imu/data_raw')) > before + 20, what='publishing again')
     assert int(values(recovered)['rejected_io_error']) >= 1
@@ -144,20 +145,20 @@ def test_gyro_calibration_publishes_nothing_until_the_offset_is_known(nodes, pro
     probe.subscribe('imu/data_raw', Imu)
     watch_diagnostics(probe)
     # 400 samples (2 s) outlast discovery, so anything published while calibrating would be seen.
-    nodes(NODE, params={**emulator, 'calibration_samples': 400, 'calibration_max_std': 0.05})
+    nodes(NODE, name=NAME, params={**emulator, 'calibration_samples': 400, 'calibration_max_std': 0.05})
     messages = [message for _, message in probe.wait_for('imu/data_raw', count=20)]
     offset_z = sum(range(400)) / 400  # 199.5 LSB
     numbers = [gyro_z_index(message, offset=offset_z) for message in messages]
     assert all(abs(number - round(number)) < 1e-6 for number in numbers)
     assert min(numbers) >= 400  # samples 0..399 went into the offset only
     assert all(abs(math.degrees(m.angular_velocity.x) * 131) == pytest.approx(0.5) for m in messages)
-    status = wait_for_status(probe, 'imu_node', lambda s: 'gyro_offset_deg_s' in values(s), what='offset')
+    status = wait_for_status(probe, NAME, lambda s: 'gyro_offset_deg_s' in values(s), what='offset')
     assert values(status)['gyro_offset_deg_s'] == f'{376.5 / 131:.3f} 0.000 {199.5 / 131:.3f}'
 
 
 def test_out_of_range_parameter_stops_the_start_with_a_clear_message(nodes, tmp_path):
     emulator, _ = scenario(tmp_path)
-    node = nodes(NODE, params={**emulator, 'gyro_range': 300})
+    node = nodes(NODE, name=NAME, params={**emulator, 'gyro_range': 300})
     wait_until(lambda: not node.alive(), timeout=20.0, what='exit')
     assert node.stop(signal.SIGINT) == 1
     assert 'gyro_range must be one of [250, 500, 1000, 2000] deg/s, got 300' in node.log_path.read_text()

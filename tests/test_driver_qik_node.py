@@ -26,6 +26,8 @@ from test_driver_support import (
 from balbot_driver.emulators.qik_emulator import QikEmulator
 
 NODE = 'balbot_driver.qik_node'
+# Run under another name: config/balbot.yaml's /**/qik_node section (the robot's wiring) would override -p.
+NAME = 'qik_under_test'
 WHEELS = ['left_wheel_joint', 'right_wheel_joint']
 # Table 2 (A-Max 16, 9.1:1 gearhead) and the mr_struggles_v1_1 battery.
 TORQUE_PER_VOLT = 0.81 * 9.1 * 5.57e-3 / 8.3  # N*m per V at stall, at the wheel
@@ -59,7 +61,7 @@ def qik_emulator(tmp_path):
 
 
 def start_qik(nodes, emulator, **params):
-    return nodes(NODE, params={'port': emulator.link, 'back_emf_feedforward': False, **params})
+    return nodes(NODE, name=NAME, params={'port': emulator.link, 'back_emf_feedforward': False, **params})
 
 
 def driven(emulator):
@@ -162,7 +164,7 @@ def test_non_finite_torque_brakes_at_once_and_is_counted(nodes, probe, qik_emula
     wait_until(lambda: emulator.motor_state() == ((0, False), (0, False)), timeout=2.0, what='brake on NaN')
     time.sleep(0.3)
     assert emulator.motor_state() == ((0, False), (0, False))  # NaN keeps arriving: stays braked
-    status = wait_for_status(probe, 'qik_node', lambda s: int(values(s).get('rejected_non_finite_effort', 0)) > 5)
+    status = wait_for_status(probe, NAME, lambda s: int(values(s).get('rejected_non_finite_effort', 0)) > 5)
     assert level(status) == 1
     effort[0] = 0.01
     wait_until(lambda: driven(emulator), what='driven again')
@@ -178,7 +180,7 @@ def test_recovers_after_the_port_is_closed_and_reopened(nodes, probe, qik_emulat
     writes = list(emulator.eeprom_writes)
 
     emulator.unplug()
-    status = wait_for_status(probe, 'qik_node', lambda s: level(s) == 2, what='port loss reported')
+    status = wait_for_status(probe, NAME, lambda s: level(s) == 2, what='port loss reported')
     assert 'motors treated as stopped' in status.message  # 'lost ...', then 'cannot open ...' while away
     assert f'lost {emulator.link} at 38400 baud' in node.output()
     time.sleep(0.5)
@@ -189,7 +191,7 @@ def test_recovers_after_the_port_is_closed_and_reopened(nodes, probe, qik_emulat
     first = min(t for t, _, s in emulator.motor_packets(since=plugged))
     assert all(s == 0 for t, _, s in emulator.motor_packets(since=plugged) if t == first)  # brake first
     assert emulator.eeprom_writes == writes
-    status = wait_for_status(probe, 'qik_node', lambda s: level(s) == 0, what='healthy again')
+    status = wait_for_status(probe, NAME, lambda s: level(s) == 0, what='healthy again')
     assert values(status)['connections'] == '2'
     torque.stop()
     assert node.alive()
@@ -199,9 +201,9 @@ def test_error_byte_bits_are_decoded_into_diagnostics(nodes, probe, qik_emulator
     emulator = qik_emulator()
     watch_diagnostics(probe)
     start_qik(nodes, emulator, error_poll_period=0.5)
-    wait_for_status(probe, 'qik_node', lambda s: 'firmware_version' in values(s), what='connected')
+    wait_for_status(probe, NAME, lambda s: 'firmware_version' in values(s), what='connected')
     emulator.inject_error(0x38)  # data overrun, frame error, CRC error
-    status = wait_for_status(probe, 'qik_node', lambda s: level(s) == 1, what='error byte reported')
+    status = wait_for_status(probe, NAME, lambda s: level(s) == 1, what='error byte reported')
     assert status.message == 'Qik error byte 0x38: data_overrun, frame_error, crc_error'
     found = values(status)
     assert (found['qik_error_data_overrun'], found['qik_error_frame_error'], found['qik_error_crc_error']) == (
@@ -218,11 +220,11 @@ def test_silent_qik_gives_a_clear_error_and_is_retried(nodes, probe, qik_emulato
     emulator.answering = False
     watch_diagnostics(probe)
     node = start_qik(nodes, emulator)
-    status = wait_for_status(probe, 'qik_node', lambda s: level(s) == 2, what='error reported')
+    status = wait_for_status(probe, NAME, lambda s: level(s) == 2, what='error reported')
     assert f'no firmware version from the Qik on {emulator.link} at 38400 baud' in status.message
     assert node.alive()
     emulator.answering = True
-    wait_for_status(probe, 'qik_node', lambda s: values(s).get('firmware_version') == '2', what='connected')
+    wait_for_status(probe, NAME, lambda s: values(s).get('firmware_version') == '2', what='connected')
     assert 'no firmware version from the Qik' in node.output()
 
 
@@ -249,7 +251,7 @@ def test_runtime_parameter_changes_are_validated(nodes, probe, qik_emulator):
         parameter = Parameter(
             name='battery_voltage', value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=voltage)
         )
-        return probe.call(SetParameters, '/qik_node/set_parameters', SetParameters.Request(parameters=[parameter]))
+        return probe.call(SetParameters, f'/{NAME}/set_parameters', SetParameters.Request(parameters=[parameter]))
 
     refused = set_battery(20.0).results[0]
     assert not refused.successful and 'supply range' in refused.reason
@@ -259,7 +261,7 @@ def test_runtime_parameter_changes_are_validated(nodes, probe, qik_emulator):
 
 
 def test_out_of_range_parameter_stops_the_start_with_a_clear_message(nodes):
-    node = nodes(NODE, params={'port': '/nonexistent', 'baud': 57600})
+    node = nodes(NODE, name=NAME, params={'port': '/nonexistent', 'baud': 57600})
     wait_until(lambda: not node.alive(), timeout=20.0, what='exit')
     assert node.stop(signal.SIGINT) == 1
     assert 'baud must be 1200-38400' in node.log_path.read_text()

@@ -178,10 +178,9 @@ class ImuNode(Node):
         try:
             return smbus2.SMBus(self.bus_number)
         except OSError as error:
-            raise OSError(
-                error.errno,
-                f'cannot open {self.bus_name}: {error.strerror} (enable I2C, e.g. dtparam=i2c_arm=on, '
-                'and add the user to group i2c)',
+            raise Mpu6050Error(
+                f'cannot open {self.bus_name}: {error.strerror} (enable I2C, e.g. dtparam=i2c_arm=on, and add '
+                'the user to group i2c)'
             ) from error
 
     def read_and_publish(self, now):
