@@ -57,35 +57,3 @@
     pwm_mode: 1             # 8-bit, 15.7 kHz
     serial_timeout: 0.262   # s: the Qik stops the motors if this host goes quiet
     cmd_timeout: 0.05       # s: stale wheel_torque brakes
-
-# Hardware drivers (balbot_driver): on the robot they replace sim_node. Only
-# what depends on the wiring is here; see README "On the robot: drivers".
-/**/imu_node:
-  ros__parameters:
-    bus: 1                  # /dev/i2c-1, the Raspberry Pi's GPIO 2/3 header bus
-    address: 104            # 0x68 with AD0 low (105 = 0x69 with AD0 high)
-    gyro_range: 250         # deg/s: 131 LSB/(deg/s), as in the paper (§2.2.3)
-    accel_range: 2          # g
-    dlpf: 3                 # 44 Hz accel / 42 Hz gyro low-pass
-    sample_rate_divider: 0  # the chip samples at 1 kHz; imu_node reads at 1/control_period
-    calibration_samples: 0  # kalman_node averages the gyro offset at start-up
-/**/encoder_node:
-  ros__parameters:
-    port: /dev/ttyACM0      # Arduino with ROSArduinoBridge firmware (or a udev name, e.g. /dev/balbot_encoders)
-    baud: 57600
-    rate: 100.0             # Hz
-    left_sign: 1            # flip to -1 if rolling forward counts down
-    right_sign: 1
-    startup_delay: 2.0      # s: an Arduino resets when its port opens
-/**/qik_node:
-  ros__parameters:
-    port: /dev/serial0      # Raspberry Pi UART on GPIO 14/15 (or /dev/ttyAMA0)
-    baud: 38400
-    protocol: compact
-    crc: false              # true when the CRC jumper is fitted
-    left_motor: M0
-    left_sign: 1            # flip to -1 if a positive torque drives that wheel backward
-    right_sign: 1
-    pwm_mode: 1             # 8-bit, 15.7 kHz
-    serial_timeout: 0.262   # s: the Qik stops the motors if this host goes quiet
-    cmd_timeout: 0.05       # s: stale wheel_torque brakes
