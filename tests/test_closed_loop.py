@@ -124,8 +124,13 @@ def test_killing_the_estimator_zeroes_the_torque_within_three_periods(nodes, pro
 
 @pytest.mark.parametrize('module', ['balbot_sim.sim_node', 'balbot_estimator.kalman_node',
                                     'balbot_controller.lqr_node'])
-def test_nodes_stop_cleanly_on_sigint(nodes, module):
-    process = nodes(module)
-    time.sleep(3.0)
+def test_nodes_stop_cleanly_on_sigint(nodes, probe, module):
+    name = module.rsplit('.', 1)[-1] + '_sigint'
+    process = nodes(module, name=name)
+    deadline = time.monotonic() + 30.0
+    while name not in probe.node.get_node_names() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(0.5)  # past start-up, spinning
+    assert process.alive()
     assert process.stop() == 0
     assert 'Traceback' not in process.output()

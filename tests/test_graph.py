@@ -38,15 +38,18 @@ def test_every_stream_has_compatible_sensor_data_qos(nodes, probe):
 
 @pytest.mark.parametrize(('package', 'executable'), [('balbot_sim', 'sim_node'), ('balbot_estimator', 'kalman_node'),
                                                      ('balbot_controller', 'lqr_node')])
-def test_installed_script_runs_where_ros2_run_looks(package, executable, tmp_path):
+def test_installed_script_runs_where_ros2_run_looks(package, executable, tmp_path, probe):
     prefix = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]).parent
     script = prefix / package / 'lib' / package / executable
     assert script.is_file(), f'ros2 run looks for {script}'
     log = open(tmp_path / 'node.log', 'w')
     process = subprocess.Popen([str(script), '--ros-args', '-r', f'__node:={executable}_script'], stdout=log,
                                stderr=subprocess.STDOUT)
-    time.sleep(3.0)
-    assert process.poll() is None, (tmp_path / 'node.log').read_text()
+    deadline = time.monotonic() + 30.0
+    while f'{executable}_script' not in probe.node.get_node_names() and time.monotonic() < deadline:
+        assert process.poll() is None, (tmp_path / 'node.log').read_text()
+        time.sleep(0.2)
+    time.sleep(0.5)  # past start-up, spinning
     process.send_signal(signal.SIGTERM)
     assert process.wait(10) == 0
     assert 'Traceback' not in (tmp_path / 'node.log').read_text()
