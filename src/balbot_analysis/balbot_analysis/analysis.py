@@ -6,10 +6,10 @@
 Choices, stated once:
 
 - Time axis: header stamps (sensor time), from the earliest stamp of the
-  run's sensor-derived topics. The *run* starts at ``start`` if given, else
-  at the later of the first ``wheel_torque`` sample with a non-zero effort
-  (the controller acting) and, with ``sim/state``, its first sample with a
-  non-zero rate (the twin released from its hold).
+  run's sensor-derived topics. The *run* starts at ``start`` if given; else,
+  with ``sim/state``, at its first sample with a non-zero rate (the twin
+  released from its hold); else at the first ``wheel_torque`` sample with a
+  non-zero effort (on the robot: the controller acting).
 - Tilt and travel come from the ground truth ``sim/state`` when the bag has
   it, else from the estimator's ``state``.
 - Saturation: a ``wheel_torque`` sample is saturated when a wheel's
@@ -126,22 +126,21 @@ def _seconds(stamp_ns, t0_ns):
 
 
 def _run_start(series, t0_ns, start):
-    """When the run starts [ns]: ``start`` if given, else when the controller acts on a free body."""
+    """When the run starts [ns]: ``start`` if given, else the twin's release, else the controller's first push."""
     if start is not None:
         return t0_ns + int(start * 1e9)
-    candidates = [t0_ns]
-    torque = series.get(TORQUE)
-    if torque is not None:
-        acting = np.flatnonzero(np.any(np.nan_to_num(torque.effort) != 0.0, axis=1))
-        if len(acting):
-            candidates.append(int(torque.stamp_ns[acting[0]]))
     truth = series.get(TRUTH)
     if truth is not None:
         # A held twin reports exactly zero rates; the first non-zero one is the release.
         moving = np.flatnonzero(np.any(np.nan_to_num(truth.velocity) != 0.0, axis=1))
         if len(moving):
-            candidates.append(int(truth.stamp_ns[moving[0]]))
-    return max(candidates)
+            return int(truth.stamp_ns[moving[0]])
+    torque = series.get(TORQUE)
+    if torque is not None:
+        acting = np.flatnonzero(np.any(np.nan_to_num(torque.effort) != 0.0, axis=1))
+        if len(acting):
+            return int(torque.stamp_ns[acting[0]])
+    return t0_ns
 
 
 def _tilt(series, t0_ns, start_ns, options, curves):
