@@ -242,3 +242,25 @@ def test_estimate_only_bag_uses_state_and_skips_rmsd(tmp_path, run):
     assert summary['tilt']['max_abs_theta_rad'] == pytest.approx(math.radians(5.0))
     assert 'no ground truth' in summary['estimator']['rmsd_skipped']
     assert 'no wheel_torque' in summary['saturation']['skipped']
+
+
+def test_diagnostics_are_counted_per_node(tmp_path, run):
+    """Every node sends its own DiagnosticArray at 1 Hz; mixed on one topic they must not look like drops."""
+    status = T['diagnostic_msgs/msg/DiagnosticStatus']
+    with BagWriter(tmp_path / 'diag', 'mcap') as bag:
+        bag.add_topic('/state', 'sensor_msgs/msg/JointState')
+        bag.add_topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray')
+        for i, stamp in enumerate(run.stamps):
+            bag.write_message('/state', stamp, joints(stamp, ('wheel', 'pitch'), (run.phi[i], run.theta[i]), (0, 0)))
+        for second in range(6):
+            for offset, node in ((0, 'sim_node'), (300_000_000, 'kalman_node')):
+                if (second, node) == (3, 'kalman_node'):
+                    continue  # one report lost
+                stamp = EPOCH_NS + second * 1_000_000_000 + offset
+                report = T['diagnostic_msgs/msg/DiagnosticArray'](header(stamp), [status(0, node, 'ok', '', [])])
+                bag.write_message('/diagnostics', stamp, report)
+    streams = analyse(read_bag(tmp_path / 'diag'), options()).summary['streams']
+    assert streams['/diagnostics [sim_node]']['count'] == 6
+    assert streams['/diagnostics [sim_node]']['rate_hz'] == pytest.approx(1.0)
+    assert streams['/diagnostics [sim_node]']['dropped'] == 0
+    assert streams['/diagnostics [kalman_node]']['dropped'] == 1

@@ -37,10 +37,11 @@ import numpy as np
 
 from balbot_analysis import metrics
 from balbot_analysis.bag_io import BagError
-from balbot_analysis.signals import imu_series, joint_series
+from balbot_analysis.signals import header_stamps_ns, imu_series, joint_series
 from balbot_model.motor import GearedMotor
 
 TRUTH, ESTIMATE, RAW_IMU, FILTERED_IMU, TORQUE = 'sim/state', 'state', 'imu/data_raw', 'imu/data', 'wheel_torque'
+DIAGNOSTICS = 'diagnostic_msgs/msg/DiagnosticArray'
 STAMPED_TOPICS = (TRUTH, ESTIMATE, RAW_IMU, FILTERED_IMU, TORQUE, 'joint_states')
 #: Median log − stamp beyond this means the stamps are on another clock [s].
 PLAUSIBLE_LATENCY = 10.0
@@ -246,20 +247,33 @@ def _latency(series):
 
 
 def _streams(bag):
+    """Statistics per topic; ``diagnostics`` per publishing node, since every node sends its own at ~1 Hz."""
     streams = {}
     for name, topic in sorted(bag.topics.items()):
-        stamps = _usable_stamps(topic)
-        clock = 'header' if stamps is not None else 'log'
-        stats = metrics.stream_statistics(stamps if stamps is not None else topic.log_times)
-        streams[name] = {'type': topic.msgtype, 'clock': clock, **_rename_stream(stats)}
+        for label, indices in _sources(name, topic).items():
+            stamps = _usable_stamps(topic, indices)
+            clock = 'header' if stamps is not None else 'log'
+            stats = metrics.stream_statistics(stamps if stamps is not None else topic.log_times[indices])
+            streams[label] = {'type': topic.msgtype, 'clock': clock, **_rename_stream(stats)}
     return streams
 
 
-def _usable_stamps(topic):
+def _sources(name, topic):
+    """{label: message indices}: one stream per topic, or per status name for DiagnosticArray."""
+    if topic.msgtype != DIAGNOSTICS:
+        return {name: np.arange(len(topic.messages))}
+    sources = {}
+    for index, message in enumerate(topic.messages):
+        source = message.status[0].name.split(':')[0] if message.status else '?'
+        sources.setdefault(f'{name} [{source}]', []).append(index)
+    return {label: np.array(indices) for label, indices in sources.items()}
+
+
+def _usable_stamps(topic, indices):
     """Header stamps when the type has a header and they are set; else None."""
     if not topic.messages or not hasattr(topic.messages[0], 'header'):
         return None
-    stamps = np.array([m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in topic.messages])
+    stamps = header_stamps_ns([topic.messages[i] for i in indices])
     return stamps if np.all(stamps > 0) else None
 
 

@@ -112,7 +112,9 @@ def stream_statistics(times_ns):
     :returns: dict of ``count``, ``rate`` [Hz], ``period`` (median sample
         interval) [s], ``max_gap`` [s], ``dropped`` (Σ round(gap/period) − 1
         over gaps longer than 1.5 periods), ``duplicates`` (repeated times)
-        and ``out_of_order`` (times earlier than the one before).
+        and ``out_of_order`` (times earlier than the one before). With header
+        stamps, a dropped sample is one missing from the stamp sequence: lost
+        on the way, or never published (a sim or driver overrun).
     """
     times = np.asarray(times_ns, np.int64)
     stats = {'count': int(len(times)), 'rate': None, 'period': None, 'max_gap': None, 'dropped': 0}
