@@ -100,26 +100,26 @@ def test_wrong_chip_and_absent_chip_give_clear_errors_naming_bus_and_address(nod
 
 
 def test_io_errors_are_retried_and_no_bad_sample_is_published(nodes, probe, tmp_path):
-    samples = [[0, 0, 16384, 0, 0, 0, k] for k in range(1, 2001)]  # gyro z carries the sample number 1..2000
-    failing = {200, 201, 202, 250, 300, 301, 302, 303}  # after discovery: 200 reads take 1 s
-    emulator, log = scenario(tmp_path, samples=samples, fail_reads=sorted(failing))
+    samples = [[0, 0, 16384, 0, 0, 0, k] for k in range(1, 6001)]  # gyro z carries the read number + 1 (30 s)
+    failing = {10, 11, 12, 50}  # of every 100 reads, whenever discovery lets the probe in
+    emulator, log = scenario(tmp_path, samples=samples, fail_reads=sorted(failing), fail_period=100)
     probe.subscribe('imu/data_raw', Imu)
     watch_diagnostics(probe)
     node = nodes(NODE, name=NAME, params=emulator)
-    wait_until(lambda: len(probe.received('imu/data_raw')) > 400, what='400 samples')
+    wait_until(lambda: len(probe.received('imu/data_raw')) > 300, what='300 samples')
     received = [gyro_z_index(message) for _, message in probe.received('imu/data_raw')]
     numbers = [round(value) - 1 for value in received]  # burst read number = raw value - 1
     assert all(abs(value - round(value)) < 1e-6 for value in received)  # every sample exactly as the chip gave it
-    assert numbers[0] < min(failing) and numbers[-1] > max(failing)
-    assert not failing & set(numbers)  # nothing was published for a failed read
+    assert not failing & {number % 100 for number in numbers}  # nothing was published for a failed read
     assert all(b > a for a, b in zip(numbers, numbers[1:], strict=False))  # no repeats, no zeros (-1)
-    good = set(range(numbers[0], numbers[-1] + 1)) - failing  # from the first one discovery let through
+    good = {n for n in range(numbers[0], numbers[-1] + 1) if n % 100 not in failing}
+    assert len(good) > 250 and numbers[-1] - numbers[0] > 200  # at least two rounds of failures in view
     assert len(set(numbers) & good) >= 0.95 * len(good)  # the rest arrived (best-effort DDS may drop a few)
-    status = wait_for_status(probe, NAME, lambda s: values(s).get('rejected_io_error') == '8', what='count')
+    status = wait_for_status(probe, NAME, lambda s: int(values(s).get('rejected_io_error', 0)) >= 12, what='count')
     assert level(status) == 1  # rejections are a warning; the node keeps going
-    failed_reads = [entry['number'] for entry in read_log(log) if entry['op'] == 'burst_read' and not entry['ok']]
-    assert set(failed_reads) == failing
-    assert node.alive()
+    assert node.stop() == 0
+    reads = [entry for entry in read_log(log) if entry['op'] == 'burst_read']
+    assert {entry['number'] % 100 for entry in reads if not entry['ok']} == failing
 
 
 def test_sustained_failure_is_an_error_state_then_set_up_again(nodes, probe, tmp_path):

@@ -111,6 +111,20 @@ def test_failed_burst_reads_raise_and_lose_their_sample():
     assert seen == [0, None, 2, None, None, 5, 6]
 
 
+def test_periodic_failures():
+    bus = Mpu6050Emulator(fail_reads=[1], fail_period=3)
+    chip = Mpu6050(bus, 0x68, Mpu6050Settings(), sleep=lambda s: None)
+    chip.setup()
+    outcome = []
+    for _ in range(7):
+        try:
+            chip.read_sample()
+            outcome.append(True)
+        except OSError:
+            outcome.append(False)
+    assert outcome == [True, False, True, True, False, True, True]
+
+
 def test_bus_down_window_fails_every_transaction():
     now = [0.0]
     bus = Mpu6050Emulator(bus_down=[(1.0, 2.0)], clock=lambda: now[0])

@@ -13,7 +13,8 @@ like the chip on a Linux i2c-dev bus:
   the next raw sample of ``samples`` (cycled), as if the chip had sampled.
 
 Switches inject faults: ``fail_reads`` makes given burst reads (numbered
-from 0, counting failed ones) raise OSError 5 (EIO) and lose that sample;
+from 0, counting failed ones; modulo ``fail_period`` if that is given) raise
+OSError 5 (EIO) and lose that sample;
 ``bus_down`` makes every transaction fail during [start, stop) seconds
 after the first burst read. ``log`` names a JSON-lines file of all writes
 and burst reads, so a test in another process can check what the driver did.
@@ -43,6 +44,7 @@ class Mpu6050Emulator:
     :param absent: no chip at all: every transaction NACKs.
     :param samples: raw (ax, ay, az, temp, gx, gy, gz) int16 tuples, cycled.
     :param fail_reads: burst-read numbers that fail (ints or [first, stop) pairs).
+    :param fail_period: if given, read n fails when n % fail_period is in fail_reads.
     :param bus_down: [(start, stop)] seconds after the first burst read when everything fails.
     :param log: path of a JSON-lines transaction log, or None.
     :param clock: time source [s].
@@ -55,6 +57,7 @@ class Mpu6050Emulator:
         absent=False,
         samples=((0,) * 7,),
         fail_reads=(),
+        fail_period=None,
         bus_down=(),
         log=None,
         clock=time.monotonic,
@@ -66,6 +69,7 @@ class Mpu6050Emulator:
         if not self.samples or any(len(sample) != 7 for sample in self.samples):
             raise ValueError('samples must be a non-empty list of 7 raw values (ax ay az temp gx gy gz)')
         self.fail_reads = _expand(fail_reads)
+        self.fail_period = fail_period
         self.bus_down = [tuple(window) for window in bus_down]
         self.clock = clock
         self.burst_reads = 0
@@ -124,7 +128,7 @@ class Mpu6050Emulator:
             self.streaming_since = self.clock()
         try:
             self._transaction(i2c_addr)
-            if number in self.fail_reads:
+            if (number % self.fail_period if self.fail_period else number) in self.fail_reads:
                 self._fail(errno.EIO)
         except OSError:
             self._record(op='burst_read', number=number, ok=False)
