@@ -4,7 +4,8 @@
 
 Prints a Markdown summary and writes ``summary.json``, ``summary.md`` and
 the plots (Fig. 12 style response, Fig. 17, Fig. 19, torque, overview) to
-DIR (default ``<BAG>_analysis``). See :mod:`balbot_analysis.analysis` for
+DIR (default ``<BAG>_analysis``; files of an earlier analysis there are
+replaced, the bag never is). See :mod:`balbot_analysis.analysis` for
 what each number means. Exit status 1 with a one-line reason for a bag it
 cannot use.
 """
@@ -80,7 +81,7 @@ def main(argv=None):
     arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
     try:
         _, text, output = run(arguments)
-    except (BagError, ValueError, params.ParameterError) as error:
+    except (BagError, ValueError) as error:  # ValueError covers params.ParameterError
         print(f'analyze: error: {error}', file=sys.stderr)
         return 1
     print(text)
