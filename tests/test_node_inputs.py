@@ -1,6 +1,7 @@
 """Bad input to the running nodes: rejected, counted in diagnostics, survived."""
 
 import math
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -125,3 +126,32 @@ def test_sim_node_rejects_bad_torque_commands(nodes, probe):
     values = latest_values(probe, 'balbot_sim')
     assert values['rejected_torque_not_finite'] == '5'
     assert values['applied_torque'] == '0'
+
+
+def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):
+    controller = nodes('balbot_controller.lqr_node', params={'autostart': True})
+    probe.subscribe('wheel_torque', JointState)
+    state = probe.node.create_publisher(JointState, 'state', qos_profile_sensor_data)
+    assert wait_until(lambda: state.get_subscription_count() > 0, timeout=30.0)
+    tilted = JointState(name=['wheel', 'pitch'], position=[0.0, math.radians(2.0)], velocity=[0.0, 0.0])
+    publishing = threading.Event()
+    publishing.set()
+
+    def keep_publishing():  # so the stale-state watchdog never fires: only shutdown can zero the torque
+        while publishing.is_set():
+            tilted.header.stamp = probe.node.get_clock().now().to_msg()
+            state.publish(tilted)
+            time.sleep(0.005)
+
+    publisher = threading.Thread(target=keep_publishing)
+    publisher.start()
+    try:
+        assert wait_until(lambda: any(m.effort[0] != 0.0 for _, m in probe.received('wheel_torque')))
+        assert controller.stop() == 0
+        time.sleep(0.3)
+    finally:
+        publishing.clear()
+        publisher.join()
+    torques = [list(m.effort) for _, m in probe.received('wheel_torque')]
+    assert torques[-1] == [0.0, 0.0]
+    assert torques[-2] != [0.0, 0.0]  # the zero came from shutdown, not from a stale state
