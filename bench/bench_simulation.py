@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from balbot_controller import region_of_attraction as roa
+from balbot_controller import recovery
 from balbot_controller.lqr_design import design_lqr
 from balbot_model import params
 from balbot_model.batch_sim import BatchSimulator, solve_ivp_reference
@@ -50,7 +50,7 @@ def timed(function, *args, **kwargs):
 def batch_starts(count, seed=0):
     """Tilts within ±25° and tilt rates within ±100°/s, reproducible."""
     rng = np.random.default_rng(seed)
-    return roa.tilt_starts(np.radians(rng.uniform(-25, 25, count)), np.radians(rng.uniform(-100, 100, count)))
+    return recovery.tilt_starts(np.radians(rng.uniform(-25, 25, count)), np.radians(rng.uniform(-100, 100, count)))
 
 
 def machine():
@@ -94,9 +94,9 @@ def main(argv=None):
 
     tilts = np.radians(np.linspace(-30.0, 30.0, MAP_SHAPE[0]))
     rates = np.radians(np.linspace(-200.0, 200.0, MAP_SHAPE[1]))
-    criterion = roa.RecoveryCriterion(horizon=HORIZON)
-    (codes, _), map_s = timed(roa.recovery_map, simulator, gain, tilts, rates, criterion)
-    angle, angle_s = timed(roa.recovery_angles, simulator, gain, criterion)
+    criterion = recovery.RecoveryCriterion(horizon=HORIZON)
+    (codes, _), map_s = timed(recovery.recovery_map, simulator, gain, tilts, rates, criterion)
+    angle, angle_s = timed(recovery.recovery_angles, simulator, gain, criterion)
 
     results = {
         'machine': machine(),
@@ -117,7 +117,7 @@ def main(argv=None):
             'compared_trajectories_that_stayed_up': len(reference_errors),
         },
         'roa_map_1000_points': {'wall_s': map_s, 'goal_s': 10.0, 'meets_goal': map_s < 10.0,
-                                'recovered_fraction': float(np.mean(codes == roa.RECOVERED))},
+                                'recovered_fraction': float(np.mean(codes == recovery.RECOVERED))},
         'recovery_angle_search': {'wall_s': angle_s, 'recovery_deg': math.degrees(angle.angle[0])},
         'final_tilt_of_single_run_deg': math.degrees(single.final_states[0, 1]),
     }

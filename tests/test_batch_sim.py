@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from balbot_controller.lqr_design import design_lqr
-from balbot_controller.region_of_attraction import sampled_loop_radius
+from balbot_controller.sampled_loop import sampled_loop_radius
 from balbot_model import params
 from balbot_model.actuator import applied_torque, capped_torque, lag_step
 from balbot_model.batch_sim import BatchSimulator, solve_ivp_reference
