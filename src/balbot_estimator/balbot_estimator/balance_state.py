@@ -11,6 +11,10 @@ Every rejected sample is counted in a :class:`~balbot_model.health.Health`
 under a named reason, and the estimator carries on. No state is produced
 while calibrating or while the wheel data are stale: the controller then
 times out and the motors stop.
+
+The checks run on plain floats with :mod:`math`: on three-element vectors
+numpy's per-call overhead, not the arithmetic, would be most of the cost of
+a sample at 1 kHz.
 """
 
 import math
@@ -22,6 +26,15 @@ from balbot_estimator.gyro_calibration import GyroCalibrator
 
 MAX_RATE = math.radians(2000.0)  # the MPU-6050's widest range [rad/s]
 MIN_ACCEL, MAX_ACCEL = 0.1 * 9.81, 8.0 * 9.81  # a tilt needs gravity to be seen [m/s²]
+
+
+def all_finite(values):
+    return all(math.isfinite(value) for value in values)
+
+
+def mean(values):
+    """Arithmetic mean, summed left to right as numpy does for short vectors."""
+    return sum(values) / len(values)
 
 
 @dataclass(frozen=True)
@@ -84,19 +97,19 @@ class BalanceStateEstimator:
 
     def on_wheels(self, stamp, angles, rates):
         """One encoder sample: relative wheel angles [rad] and rates [rad/s]."""
-        if not (np.all(np.isfinite(angles)) and np.all(np.isfinite(rates)) and math.isfinite(stamp)):
+        if not (all_finite(angles) and all_finite(rates) and math.isfinite(stamp)):
             self.health.reject('wheels_not_finite')
             return
         if not self.accept_stamp(stamp, self.last_wheel_stamp, 'wheels'):
             return
-        rate = float(np.mean(rates))
+        rate = float(mean(rates))
         if self.last_wheel_stamp is None:
             self.wheel_rate = rate
         else:
             blend = 1.0 - math.exp(-(stamp - self.last_wheel_stamp) / self.wheel_rate_time_constant)
             self.wheel_rate += blend * (rate - self.wheel_rate)
         self.last_wheel_stamp = stamp
-        self.wheel_angle = float(np.mean(angles))
+        self.wheel_angle = float(mean(angles))
 
     def on_imu(self, stamp, rate, accel):
         """One IMU sample (gyro [rad/s], accelerometer [m/s²]); a state or None."""
@@ -155,13 +168,14 @@ class BalanceStateEstimator:
         )
 
     def plausible_imu(self, stamp, rate, accel):
-        if not (math.isfinite(stamp) and np.all(np.isfinite(rate)) and np.all(np.isfinite(accel))):
+        rate, accel = rate.tolist(), accel.tolist()
+        if not (math.isfinite(stamp) and all_finite(rate) and all_finite(accel)):
             self.health.reject('imu_not_finite')
             return False
-        if np.any(np.abs(rate) > MAX_RATE):
+        if max(abs(value) for value in rate) > MAX_RATE:
             self.health.reject('imu_absurd_rate')
             return False
-        if not MIN_ACCEL <= float(np.linalg.norm(accel)) <= MAX_ACCEL:
+        if not MIN_ACCEL <= math.hypot(*accel) <= MAX_ACCEL:
             self.health.reject('imu_absurd_accel')
             return False
         return True

@@ -8,13 +8,21 @@ measurement (eq. 39), as the paper does after Sabatini [3]::
     z = θ_acc,  H = [1, 0],  R (eq. 44),  Q = diag(Q_α, Q_bias) (eq. 45)
 
 The paper's Q is per 5 ms step; we scale it by dt / nominal_period so the
-filter means the same at any sample rate. filterpy does the algebra.
+filter means the same at any sample rate. filterpy does the algebra; its
+innovation covariance S is 1×1 here, so it is inverted as 1 / S through
+filterpy's ``inv`` hook (numpy.linalg.inv on a 1×1 matrix computes the same
+quotient, at ten times the cost).
 """
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
 H = np.array([[1.0, 0.0]])
+
+
+def scalar_inverse(matrix):
+    """Inverse of a 1×1 matrix."""
+    return 1.0 / matrix
 
 
 class TiltKalman:
@@ -32,6 +40,9 @@ class TiltKalman:
         self.filter = KalmanFilter(dim_x=2, dim_z=1, dim_u=1)
         self.filter.H = H
         self.filter.R = np.array([[angle_measurement_variance]])
+        self.filter.inv = scalar_inverse
+        self.transition = np.eye(2)  # F, its -dt entry set per step
+        self.input_matrix = np.zeros((2, 1))  # B, its dt entry set per step
         self.initialize(0.0, 0.0)
 
     def initialize(self, angle, bias, bias_variance=None):
@@ -43,9 +54,10 @@ class TiltKalman:
 
     def step(self, dt, rate, measured_angle):
         """Predict over ``dt`` [s] with gyro ``rate`` [rad/s], update with θ_acc [rad]."""
-        F = np.array([[1.0, -dt], [0.0, 1.0]])
-        B = np.array([[dt], [0.0]])
-        self.filter.predict(u=rate, B=B, F=F, Q=self.process_variance * (dt / self.nominal_period))
+        self.transition[0, 1] = -dt
+        self.input_matrix[0, 0] = dt
+        self.filter.predict(u=rate, B=self.input_matrix, F=self.transition,
+                            Q=self.process_variance * (dt / self.nominal_period))
         self.filter.update(measured_angle)
 
     @property
