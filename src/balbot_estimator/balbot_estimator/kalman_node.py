@@ -6,7 +6,8 @@ and the stamp of the IMU sample it came from. ``imu/data`` is REP-145
 filtered: the pitch as orientation (roll and yaw are not estimated and get a
 variance of π²), its variance P[0,0] at orientation_covariance[4], the
 bias-corrected rates with the bias variance P[1,1] at
-angular_velocity_covariance[4].
+angular_velocity_covariance[4]. ``imu/data`` is built only while someone
+subscribes to it.
 """
 
 import math
@@ -14,6 +15,7 @@ import sys
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -30,6 +32,11 @@ from balbot_model.shutdown import interrupt_on_signals
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 UNESTIMATED_VARIANCE = math.pi**2
+# The sensor-rate streams go without rclpy's default QoS-event handlers (a warning on an
+# incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
+# apiece per sample. The peer with the incompatible QoS still reports it.
+QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
+QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 def stamp_seconds(header):
@@ -66,14 +73,26 @@ class KalmanNode(Node):
             wheel_rate_time_constant=self.declare_parameter('wheel_rate_time_constant', 0.02).value,
         )
         self.published = 0
+        self.prepare_messages()
 
-        self.state_pub = self.create_publisher(JointState, 'state', qos_profile_sensor_data)
-        self.imu_pub = self.create_publisher(Imu, 'imu/data', qos_profile_sensor_data)
+        self.state_pub = self.create_publisher(JointState, 'state', qos_profile_sensor_data,
+                                               event_callbacks=QUIET_PUBLISHER)
+        self.imu_pub = self.create_publisher(Imu, 'imu/data', qos_profile_sensor_data,
+                                             event_callbacks=QUIET_PUBLISHER)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(Imu, 'imu/data_raw', self.on_imu, qos_profile_sensor_data)
-        self.create_subscription(JointState, 'joint_states', self.on_joints, qos_profile_sensor_data)
+        self.create_subscription(Imu, 'imu/data_raw', self.on_imu, qos_profile_sensor_data,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.create_subscription(JointState, 'joint_states', self.on_joints, qos_profile_sensor_data,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
         self.create_service(Trigger, 'reset', self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
+
+    def prepare_messages(self):
+        """The outgoing messages, built once: a sample only fills in what changes."""
+        self.state_message = JointState(name=['wheel', 'pitch'])
+        self.imu_message = Imu()
+        self.imu_message.orientation_covariance[0] = UNESTIMATED_VARIANCE
+        self.imu_message.orientation_covariance[8] = UNESTIMATED_VARIANCE
 
     def on_joints(self, message):
         positions = dict(zip(message.name, message.position, strict=False))
@@ -93,25 +112,24 @@ class KalmanNode(Node):
         estimate = self.estimator.on_imu(stamp_seconds(message.header), rate, accel)
         if estimate is None:
             return
-        state = JointState()
+        state = self.state_message
         state.header = message.header
-        state.name = ['wheel', 'pitch']
         state.position = [estimate.phi, estimate.theta]
         state.velocity = [estimate.phi_dot, estimate.theta_dot]
         self.state_pub.publish(state)
-        self.imu_pub.publish(self.filtered_imu(message, estimate))
+        if self.imu_pub.get_subscription_count() > 0:
+            self.imu_pub.publish(self.filtered_imu(message, estimate))
         self.published += 1
 
     def filtered_imu(self, raw, estimate):
-        imu = Imu()
+        imu = self.imu_message
         imu.header = raw.header
         imu.orientation.y = math.sin(estimate.theta / 2.0)
         imu.orientation.w = math.cos(estimate.theta / 2.0)
-        imu.orientation_covariance = [UNESTIMATED_VARIANCE, 0.0, 0.0, 0.0, float(estimate.covariance[0, 0]),
-                                      0.0, 0.0, 0.0, UNESTIMATED_VARIANCE]
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (float(v) for v in estimate.rates)
-        imu.angular_velocity_covariance = list(raw.angular_velocity_covariance)
-        imu.angular_velocity_covariance[4] = float(estimate.covariance[1, 1])
+        imu.orientation_covariance[4] = estimate.covariance[0, 0]
+        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = estimate.rates.tolist()
+        imu.angular_velocity_covariance[:] = raw.angular_velocity_covariance
+        imu.angular_velocity_covariance[4] = estimate.covariance[1, 1]
         imu.linear_acceleration = raw.linear_acceleration
         imu.linear_acceleration_covariance = raw.linear_acceleration_covariance
         return imu
