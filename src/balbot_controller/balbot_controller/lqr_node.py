@@ -22,6 +22,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -40,6 +41,11 @@ from balbot_model.motor import GearedMotor
 from balbot_model.shutdown import interrupt_on_signals
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
+# The sensor-rate streams go without rclpy's default QoS-event handlers (a warning on an
+# incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
+# apiece per sample. The peer with the incompatible QoS still reports it.
+QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
+QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 def default_max_torque(robot):
@@ -75,11 +81,14 @@ class LqrNode(Node):
         self.outputs = 0
         self.saturated = 0
         self.zero_sent_at = None
+        self.torque_message = JointState(name=list(WHEEL_JOINTS))  # built once, filled per output
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
-        self.torque_pub = self.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data)
+        self.torque_pub = self.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data,
+                                                event_callbacks=QUIET_PUBLISHER)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(JointState, 'state', self.on_state, qos_profile_sensor_data)
+        self.create_subscription(JointState, 'state', self.on_state, qos_profile_sensor_data,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
         self.create_service(SetBool, 'enable', self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.create_timer(period / 2.0, self.on_watchdog)
@@ -109,9 +118,8 @@ class LqrNode(Node):
         self.saturated += output.saturated
 
     def publish_torque(self, torque, stamp):
-        message = JointState()
+        message = self.torque_message
         message.header.stamp = stamp
-        message.name = list(WHEEL_JOINTS)
         message.effort = [torque / 2.0, torque / 2.0]
         self.torque_pub.publish(message)
 
