@@ -16,8 +16,9 @@ import sys
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.duration import Duration
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -35,6 +36,12 @@ from balbot_sim.twin import Push, Twin
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 HELD = 'held at the initial state'
 MAX_CATCH_UP = 0.1  # s of simulated time per callback before we declare an overrun
+NO_COMMAND = np.zeros(2)
+# The sensor-rate streams go without rclpy's default QoS-event handlers (a warning on an
+# incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
+# apiece per sample. The peer with the incompatible QoS still reports it.
+QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
+QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 class SimNode(Node):
@@ -61,17 +68,22 @@ class SimNode(Node):
         self.encoder = EncoderModel(robot.sensors.encoder_counts_per_motor_rev * robot.motor.gear_ratio)
         self.gyro_variance = robot.sensors.gyro_noise_std**2
         self.accel_variance = self.imu.accel_noise_std**2
-        self.command = np.zeros(2)
-        self.command_received = None
+        self.command = NO_COMMAND
+        self.command_received = None  # clock [ns]
         self.pushed_automatically = False
         self.health = Health()
         self.start_run()
+        self.prepare_messages()
 
-        self.imu_pub = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
-        self.joint_pub = self.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
-        self.truth_pub = self.create_publisher(JointState, 'sim/state', qos_profile_sensor_data)
+        self.imu_pub = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data,
+                                             event_callbacks=QUIET_PUBLISHER)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', qos_profile_sensor_data,
+                                               event_callbacks=QUIET_PUBLISHER)
+        self.truth_pub = self.create_publisher(JointState, 'sim/state', qos_profile_sensor_data,
+                                               event_callbacks=QUIET_PUBLISHER)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data)
+        self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data,
+                                 event_callbacks=QUIET_SUBSCRIPTION)
         self.create_service(Trigger, 'sim/reset', self.on_reset)
         self.create_service(Trigger, 'sim/release', self.on_release)
         self.create_service(Trigger, 'sim/push', self.on_push)
@@ -96,14 +108,33 @@ class SimNode(Node):
     def start_run(self):
         self.twin.reset()
         self.encoder.reset()
-        self.origin = self.get_clock().now()
+        self.origin = self.now_ns()  # clock at the start of the run [ns]
         self.pushed_automatically = False
         if self.hold_time == 0.0:
             self.twin.release()
 
+    def prepare_messages(self):
+        """The outgoing messages, built once: a tick only fills in what changes."""
+        self.stamp = Time()
+        self.imu_message = Imu()
+        self.imu_message.header.stamp = self.stamp
+        self.imu_message.header.frame_id = self.frame_id
+        self.imu_message.orientation_covariance[0] = -1.0
+        for index in (0, 4, 8):
+            self.imu_message.angular_velocity_covariance[index] = self.gyro_variance
+            self.imu_message.linear_acceleration_covariance[index] = self.accel_variance
+        self.joint_message = JointState(name=list(WHEEL_JOINTS))
+        self.joint_message.header.stamp = self.stamp
+        self.truth_message = JointState(name=['wheel', 'pitch'])
+        self.truth_message.header.stamp = self.stamp
+
+    def now_ns(self):
+        """The node's clock [ns]; plain integers are cheaper than rclpy Time arithmetic at 1 kHz."""
+        return self.get_clock().now().nanoseconds
+
     def simulated_target(self):
         """Simulated time the twin should have reached now [s]."""
-        return (self.get_clock().now() - self.origin).nanoseconds * 1e-9 * self.real_time_factor
+        return (self.now_ns() - self.origin) * 1e-9 * self.real_time_factor
 
     def sync(self):
         """Integrate up to the present with the command currently held."""
@@ -111,7 +142,7 @@ class SimNode(Node):
         if target - self.twin.time > MAX_CATCH_UP:
             self.health.reject('physics_overrun')
             self.twin.time = target - MAX_CATCH_UP
-        command = self.command if self.command_is_fresh() else np.zeros(2)
+        command = self.command if self.command_is_fresh() else NO_COMMAND
         while self.twin.time + self.twin.physics_step <= target:
             self.release_when_due()
             self.push_when_due()
@@ -140,7 +171,7 @@ class SimNode(Node):
     def command_is_fresh(self):
         if self.command_received is None:
             return False
-        age = (self.get_clock().now() - self.command_received).nanoseconds * 1e-9
+        age = (self.now_ns() - self.command_received) * 1e-9
         return age <= self.command_timeout
 
     def on_wheel_torque(self, message):
@@ -154,42 +185,32 @@ class SimNode(Node):
             return
         self.sync()  # the old command holds until this instant
         self.command = command
-        self.command_received = self.get_clock().now()
+        self.command_received = self.now_ns()
 
     def on_sensor_tick(self):
         self.sync()
-        stamp = self.origin + Duration(nanoseconds=int(self.twin.time * 1e9))
-        self.publish_sensors(stamp.to_msg())
+        self.stamp.sec, self.stamp.nanosec = divmod(self.origin + int(self.twin.time * 1e9), 1_000_000_000)
+        self.publish_sensors()
         if self.command_received is not None and not self.command_is_fresh():
             self.health.record('command', 'stale: zero torque')
         else:
             self.health.record('command', 'fresh' if self.command_received is not None else 'none yet')
 
-    def publish_sensors(self, stamp):
+    def publish_sensors(self):
+        """IMU, encoders and ground truth at ``self.stamp``; the IMU first, it starts the estimator."""
         state = self.twin.state
         rate, accel = self.imu.read(state, self.twin.accelerations, self.twin.time)
-        imu = Imu()
-        imu.header.stamp = stamp
-        imu.header.frame_id = self.frame_id
-        imu.orientation_covariance[0] = -1.0
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (float(v) for v in rate)
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (float(v) for v in accel)
-        for index in (0, 4, 8):
-            imu.angular_velocity_covariance[index] = self.gyro_variance
-            imu.linear_acceleration_covariance[index] = self.accel_variance
+        imu = self.imu_message
+        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = rate.tolist()
+        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = accel.tolist()
         self.imu_pub.publish(imu)
 
         angle, wheel_rate = self.encoder.read(state, self.twin.time)
-        joints = JointState()
-        joints.header.stamp = stamp
-        joints.name = list(WHEEL_JOINTS)
-        joints.position = [angle, angle]
-        joints.velocity = [wheel_rate, wheel_rate]
-        self.joint_pub.publish(joints)
+        self.joint_message.position = [angle, angle]
+        self.joint_message.velocity = [wheel_rate, wheel_rate]
+        self.joint_pub.publish(self.joint_message)
 
-        truth = JointState()
-        truth.header.stamp = stamp
-        truth.name = ['wheel', 'pitch']
+        truth = self.truth_message
         truth.position = [float(state[0]), float(state[1])]
         truth.velocity = [float(state[2]), float(state[3])]
         truth.effort = [float(self.twin.applied.sum()), 0.0]
