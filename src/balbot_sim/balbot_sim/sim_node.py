@@ -5,7 +5,12 @@ and the ground truth ``sim/state``; consumes ``wheel_torque`` (as qik_node).
 Physics follows the wall clock times ``real_time_factor``. Header stamps are
 the node's clock at the start of the run plus simulated time, so with a
 factor other than 1 they run at simulated speed (stamp differences stay
-true sample intervals for the estimator).
+true sample intervals for the estimator). Sensors are sampled at the
+instants k / ``rate`` of simulated time (at the nearest physics step), each
+at most once: a timer tick a little early or late neither repeats a sample
+nor skips one, whatever its phase against the physics steps; ticks late by
+more than half a period skip samples and are counted (``samples_missed``).
+``sim/state`` is only published while someone subscribes to it.
 
 Services: ``sim/reset``, ``sim/release`` (let go of a held robot) and
 ``sim/push`` (apply the ``push_*`` parameters now), all std_srvs/Trigger.
@@ -109,6 +114,8 @@ class SimNode(Node):
         self.twin.reset()
         self.encoder.reset()
         self.origin = self.now_ns()  # clock at the start of the run [ns]
+        self.last_sample = -1  # index k of the last sensor instant published
+        self.samples_missed = 0
         self.pushed_automatically = False
         if self.hold_time == 0.0:
             self.twin.release()
@@ -136,9 +143,10 @@ class SimNode(Node):
         """Simulated time the twin should have reached now [s]."""
         return (self.now_ns() - self.origin) * 1e-9 * self.real_time_factor
 
-    def sync(self):
-        """Integrate up to the present with the command currently held."""
-        target = self.simulated_target()
+    def sync(self, target=None):
+        """Integrate up to ``target`` (default: now) [s of simulated time] with the command currently held."""
+        if target is None:
+            target = self.simulated_target()
         if target - self.twin.time > MAX_CATCH_UP:
             self.health.reject('physics_overrun')
             self.twin.time = target - MAX_CATCH_UP
@@ -188,7 +196,15 @@ class SimNode(Node):
         self.command_received = self.now_ns()
 
     def on_sensor_tick(self):
-        self.sync()
+        sample = round(self.simulated_target() * self.rate)
+        if sample <= self.last_sample:
+            return  # the timer fired early: this instant was sensed already
+        if self.last_sample >= 0:
+            self.samples_missed += sample - self.last_sample - 1
+        self.last_sample = sample
+        # Up to the physics step nearest to the instant: half a step of slack also absorbs the
+        # rounding that summing steps accumulates.
+        self.sync(sample / self.rate + 0.5 * self.twin.physics_step)
         self.stamp.sec, self.stamp.nanosec = divmod(self.origin + int(self.twin.time * 1e9), 1_000_000_000)
         self.publish_sensors()
         if self.command_received is not None and not self.command_is_fresh():
@@ -210,6 +226,8 @@ class SimNode(Node):
         self.joint_message.velocity = [wheel_rate, wheel_rate]
         self.joint_pub.publish(self.joint_message)
 
+        if self.truth_pub.get_subscription_count() == 0:
+            return
         truth = self.truth_message
         truth.position = [float(state[0]), float(state[1])]
         truth.velocity = [float(state[2]), float(state[3])]
@@ -246,6 +264,7 @@ class SimNode(Node):
 
     def publish_diagnostics(self):
         self.health.record('sim_time', self.twin.time)
+        self.health.record('samples_missed', self.samples_missed)
         self.health.record('held', self.twin.held)
         self.health.record('fallen', self.twin.fallen)
         self.health.record('applied_torque', float(self.twin.applied.sum()))
