@@ -41,7 +41,7 @@ from balbot_model.motor import GearedMotor
 from balbot_model.shutdown import interrupt_on_signals
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
-# The sensor-rate streams go without rclpy's default QoS-event handlers (a warning on an
+# This node's topics go without rclpy's default QoS-event handlers (a warning on an
 # incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
 # apiece per sample. The peer with the incompatible QoS still reports it.
 QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
@@ -86,12 +86,15 @@ class LqrNode(Node):
 
         self.torque_pub = self.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data,
                                                 event_callbacks=QUIET_PUBLISHER)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10,
+                                                     event_callbacks=QUIET_PUBLISHER)
         self.create_subscription(JointState, 'state', self.on_state, qos_profile_sensor_data,
                                  event_callbacks=QUIET_SUBSCRIPTION)
         self.create_service(SetBool, 'enable', self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.create_timer(period / 2.0, self.on_watchdog)
+        # Restarted by every state, so it only fires when states are late (not 400 times a second at
+        # 1 kHz); the first check after the timeout still comes within period / 2 of it.
+        self.watchdog_timer = self.create_timer(period / 2.0, self.on_watchdog)
         self.create_timer(1.0, self.publish_diagnostics)
 
     def now(self):
@@ -111,6 +114,7 @@ class LqrNode(Node):
         if self.controller.fallen and not was_fallen:
             self.get_logger().error(f'fall detected at theta = {state[1]:.3f} rad: disarmed until re-enabled')
         self.watchdog.feed(self.now())
+        self.watchdog_timer.reset()
         self.publish_torque(output.torque, message.header.stamp)
         stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
         self.latencies.append(self.now() - stamp)
