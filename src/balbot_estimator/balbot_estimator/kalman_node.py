@@ -32,7 +32,7 @@ from balbot_model.shutdown import interrupt_on_signals
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 UNESTIMATED_VARIANCE = math.pi**2
-# The sensor-rate streams go without rclpy's default QoS-event handlers (a warning on an
+# This node's topics go without rclpy's default QoS-event handlers (a warning on an
 # incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
 # apiece per sample. The peer with the incompatible QoS still reports it.
 QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
@@ -79,7 +79,8 @@ class KalmanNode(Node):
                                                event_callbacks=QUIET_PUBLISHER)
         self.imu_pub = self.create_publisher(Imu, 'imu/data', qos_profile_sensor_data,
                                              event_callbacks=QUIET_PUBLISHER)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10,
+                                                     event_callbacks=QUIET_PUBLISHER)
         self.create_subscription(Imu, 'imu/data_raw', self.on_imu, qos_profile_sensor_data,
                                  event_callbacks=QUIET_SUBSCRIPTION)
         self.create_subscription(JointState, 'joint_states', self.on_joints, qos_profile_sensor_data,

@@ -42,7 +42,7 @@ WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 HELD = 'held at the initial state'
 MAX_CATCH_UP = 0.1  # s of simulated time per callback before we declare an overrun
 NO_COMMAND = np.zeros(2)
-# The sensor-rate streams go without rclpy's default QoS-event handlers (a warning on an
+# This node's topics go without rclpy's default QoS-event handlers (a warning on an
 # incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
 # apiece per sample. The peer with the incompatible QoS still reports it.
 QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
@@ -86,7 +86,8 @@ class SimNode(Node):
                                                event_callbacks=QUIET_PUBLISHER)
         self.truth_pub = self.create_publisher(JointState, 'sim/state', qos_profile_sensor_data,
                                                event_callbacks=QUIET_PUBLISHER)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10,
+                                                     event_callbacks=QUIET_PUBLISHER)
         self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data,
                                  event_callbacks=QUIET_SUBSCRIPTION)
         self.create_service(Trigger, 'sim/reset', self.on_reset)
