@@ -1,0 +1,58 @@
+"""relay_node: the middleware floor for bench_loop, a trivial rclpy hop.
+
+Three of these stand in for sim_node → kalman_node → lqr_node → sim_node:
+
+* a *source* (``rate`` > 0) publishes sensor_msgs/Imu on ``output`` at
+  ``rate`` Hz, stamped with its clock, as sim_node publishes ``imu/data_raw``,
+  and subscribes to ``input`` (the end of the chain) as sim_node subscribes to
+  ``wheel_torque``;
+* a *relay* (``rate`` = 0) republishes every message it receives on
+  ``input`` unchanged on ``output``, so the stamp is carried as kalman_node
+  and lqr_node carry it.
+
+Same QoS as the balbot graph (``qos_profile_sensor_data``) and the default
+executor (``rclpy.spin``). Started by bench_loop as
+``python -m bench.relay_node --ros-args -p rate:=... -p input:=... -p output:=...``.
+"""
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Imu
+
+
+class RelayNode(Node):
+    def __init__(self):
+        super().__init__('relay_node')
+        rate = self.declare_parameter('rate', 0.0).value
+        self.output = self.create_publisher(Imu, self.declare_parameter('output', 'relay/out').value,
+                                            qos_profile_sensor_data)
+        callback = self.on_end if rate > 0.0 else self.output.publish
+        self.create_subscription(Imu, self.declare_parameter('input', 'relay/in').value, callback,
+                                 qos_profile_sensor_data)
+        if rate > 0.0:
+            self.create_timer(1.0 / rate, self.on_tick)
+
+    def on_tick(self):
+        message = Imu()
+        message.header.stamp = self.get_clock().now().to_msg()
+        message.header.frame_id = 'imu_link'
+        self.output.publish(message)
+
+    def on_end(self, message):
+        """The chain's end arrives here, as wheel_torque arrives at sim_node."""
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        rclpy.spin(RelayNode())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
