@@ -168,13 +168,21 @@ GRAPHS = {
 }
 
 
-def twin_commanded(probe):
-    return probe.diagnostics.get('balbot_sim', {}).get('command') == 'fresh'
+def twin_chain_running(probe):
+    """The whole chain runs: the estimator publishes states, the controller answers them, the twin hears it.
+
+    The twin's 'fresh' command alone is not enough: lqr_node's watchdog sends zero torque before the
+    first state, and a twin released then falls (twin_demo's Operator waits the same way).
+    """
+    diagnostics = probe.diagnostics
+    return (int(diagnostics.get('balbot_estimator', {}).get('states_published', 0)) >= 100
+            and int(diagnostics.get('balbot_controller', {}).get('outputs', 0)) >= 100
+            and diagnostics.get('balbot_sim', {}).get('command') == 'fresh')
 
 
 def wait_until_running(probe, processes, graph):
     deadline = time.monotonic() + STARTUP_TIMEOUT
-    while probe.counts['last'] < 200 or (graph == 'balbot' and not twin_commanded(probe)):
+    while probe.counts['last'] < 200 or (graph == 'balbot' and not twin_chain_running(probe)):
         if time.monotonic() > deadline or not all(p.alive() for p in processes):
             raise RuntimeError(f'{graph} chain did not run; logs: ' + ', '.join(str(p.log_path) for p in processes))
         time.sleep(0.1)
