@@ -1,0 +1,61 @@
+"""sim_node senses each instant k/rate once, whatever the phase of its timer against the physics steps.
+
+Runs SimNode in this process on a fake clock, calling its sensor tick directly,
+so the tick times are exact: no timing goes into the verdict.
+"""
+
+import pytest
+from rclpy.time import Time
+
+MS = 1_000_000  # ns
+START = 1_700_000_000 * 1_000_000_000  # ns
+
+
+class FakeClock:
+    def __init__(self):
+        self.ns = START
+
+    def now(self):
+        return Time(nanoseconds=self.ns)
+
+
+@pytest.fixture
+def sim():
+    """sim_node at rate = physics_rate = 1 kHz, held, on a fake clock; returns (node, clock, stamps)."""
+    import rclpy
+
+    if not rclpy.ok():
+        rclpy.init()
+    from balbot_sim.sim_node import SimNode
+
+    node, clock, stamps = SimNode(), FakeClock(), []
+    node.get_clock = lambda: clock
+    node.rate = 1000.0  # the physics rate's default: a step per sample
+    node.start_run()
+    node.imu_pub.publish = lambda message: stamps.append(message.header.stamp.sec * 10**9
+                                                         + message.header.stamp.nanosec)
+    yield node, clock, stamps
+    node.destroy_node()
+
+
+def tick_at(node, clock, ns):
+    clock.ns = START + ns
+    node.on_sensor_tick()
+
+
+def test_ticks_jittering_around_the_physics_steps_give_each_sample_once(sim):
+    node, clock, stamps = sim
+    for k in range(1, 401):  # the timer's phase on the step grid, ±20 µs of jitter
+        tick_at(node, clock, k * MS + (20_000 if k % 2 else -20_000))
+    assert len(stamps) == 400
+    assert [stamp - START for stamp in stamps] == [k * MS for k in range(1, 401)]
+    assert node.samples_missed == 0
+
+
+def test_an_early_tick_publishes_nothing_and_a_late_one_counts_the_missed_sample(sim):
+    node, clock, stamps = sim
+    tick_at(node, clock, 1 * MS)
+    tick_at(node, clock, 1 * MS + 300_000)  # early: instant 1 again
+    tick_at(node, clock, 3 * MS + 100_000)  # late by 1.1 periods: instant 2 is gone
+    assert [stamp - START for stamp in stamps] == [1 * MS, 3 * MS]
+    assert node.samples_missed == 1
