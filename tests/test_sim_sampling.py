@@ -54,8 +54,16 @@ def test_ticks_jittering_around_the_physics_steps_give_each_sample_once(sim):
 
 def test_an_early_tick_publishes_nothing_and_a_late_one_counts_the_missed_sample(sim):
     node, clock, stamps = sim
-    tick_at(node, clock, 1 * MS)
-    tick_at(node, clock, 1 * MS + 300_000)  # early: instant 1 again
-    tick_at(node, clock, 3 * MS + 100_000)  # late by 1.1 periods: instant 2 is gone
-    assert [stamp - START for stamp in stamps] == [1 * MS, 3 * MS]
+    tick_at(node, clock, 1 * MS + 100_000)
+    tick_at(node, clock, 1 * MS + 400_000)  # early: this instant again
+    tick_at(node, clock, 3 * MS + 200_000)  # late by 1.1 periods: the instant at 2.1 ms is gone
+    assert [stamp - START for stamp in stamps] == [1 * MS, 3 * MS]  # the physics steps before the instants
     assert node.samples_missed == 1
+
+
+def test_the_twin_never_runs_ahead_of_the_tick(sim):
+    node, clock, stamps = sim
+    for k in range(1, 200):
+        tick_at(node, clock, k * MS + 900_000)  # the timer late in every step
+        assert node.twin.time <= node.simulated_target()
+    assert len(stamps) == 199 and node.samples_missed == 0

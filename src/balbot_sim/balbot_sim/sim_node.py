@@ -6,10 +6,11 @@ Physics follows the wall clock times ``real_time_factor``. Header stamps are
 the node's clock at the start of the run plus simulated time, so with a
 factor other than 1 they run at simulated speed (stamp differences stay
 true sample intervals for the estimator). Sensors are sampled at the
-instants k / ``rate`` of simulated time (at the nearest physics step), each
-at most once: a timer tick a little early or late neither repeats a sample
-nor skips one, whatever its phase against the physics steps; ticks late by
-more than half a period skip samples and are counted (``samples_missed``).
+instants t0 + k / ``rate``, t0 being the first tick of the run (at the last
+physics step before each instant), each at most once: a timer tick a little
+early or late neither repeats a sample nor skips one, whatever the timer's
+phase against the physics steps; ticks late by more than half a period skip
+samples and are counted (``samples_missed``).
 ``sim/state`` is only published while someone subscribes to it.
 
 Services: ``sim/reset``, ``sim/release`` (let go of a held robot) and
@@ -115,6 +116,7 @@ class SimNode(Node):
         self.twin.reset()
         self.encoder.reset()
         self.origin = self.now_ns()  # clock at the start of the run [ns]
+        self.first_tick = None  # simulated time of the run's first sensor tick [s]
         self.last_sample = -1  # index k of the last sensor instant published
         self.samples_missed = 0
         self.pushed_automatically = False
@@ -197,15 +199,16 @@ class SimNode(Node):
         self.command_received = self.now_ns()
 
     def on_sensor_tick(self):
-        sample = round(self.simulated_target() * self.rate)
+        now = self.simulated_target()
+        if self.first_tick is None:
+            self.first_tick = now  # the timer's phase: instants are first_tick + k / rate
+        sample = round((now - self.first_tick) * self.rate)
         if sample <= self.last_sample:
             return  # the timer fired early: this instant was sensed already
         if self.last_sample >= 0:
             self.samples_missed += sample - self.last_sample - 1
         self.last_sample = sample
-        # Up to the physics step nearest to the instant: half a step of slack also absorbs the
-        # rounding that summing steps accumulates.
-        self.sync(sample / self.rate + 0.5 * self.twin.physics_step)
+        self.sync(self.first_tick + sample / self.rate)
         self.stamp.sec, self.stamp.nanosec = divmod(self.origin + int(self.twin.time * 1e9), 1_000_000_000)
         self.publish_sensors()
         if self.command_received is not None and not self.command_is_fresh():
