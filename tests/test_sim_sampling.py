@@ -67,3 +67,14 @@ def test_the_twin_never_runs_ahead_of_the_tick(sim):
         tick_at(node, clock, k * MS + 900_000)  # the timer late in every step
         assert node.twin.time <= node.simulated_target()
     assert len(stamps) == 199 and node.samples_missed == 0
+
+
+def test_after_a_physics_overrun_samples_stay_unique(sim):
+    node, clock, stamps = sim
+    for k in range(1, 51):  # ticks right on the physics steps, where float rounding decides
+        tick_at(node, clock, k * MS)
+    for k in range(400, 1400):  # 350 ms without a tick: the twin skips ahead, then catches up
+        tick_at(node, clock, k * MS)
+    assert node.health.rejected['physics_overrun'] == 1
+    assert len(set(stamps)) == len(stamps) == 1050
+    assert stamps == sorted(stamps)

@@ -43,6 +43,9 @@ WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 HELD = 'held at the initial state'
 MAX_CATCH_UP = 0.1  # s of simulated time per callback before we declare an overrun
 NO_COMMAND = np.zeros(2)
+# An instant this close to a physics step counts as on it: summed steps drift by ~1e-15 s, and
+# after an overrun the twin's steps line up with the sensor instants exactly.
+INSTANT_TOLERANCE = 1e-6  # s
 # This node's topics go without rclpy's default QoS-event handlers (a warning on an
 # incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
 # apiece per sample. The peer with the incompatible QoS still reports it.
@@ -208,7 +211,7 @@ class SimNode(Node):
         if self.last_sample >= 0:
             self.samples_missed += sample - self.last_sample - 1
         self.last_sample = sample
-        self.sync(self.first_tick + sample / self.rate)
+        self.sync(self.first_tick + sample / self.rate + INSTANT_TOLERANCE)
         self.stamp.sec, self.stamp.nanosec = divmod(self.origin + int(self.twin.time * 1e9), 1_000_000_000)
         self.publish_sensors()
         if self.command_received is not None and not self.command_is_fresh():
