@@ -333,8 +333,10 @@ def main(argv=None):
         for rate in args.rates:
             row = {}
             for graph in args.graphs:
-                print(f'[bench_loop] {graph} at {rate:g} Hz for {args.duration:g} s', flush=True)
+                load = os.getloadavg()[0]
+                print(f'[bench_loop] {graph} at {rate:g} Hz for {args.duration:g} s (load {load:.2f})', flush=True)
                 row[graph] = run_graph(graph, rate, args.duration, args.dump, args.held)
+                row[graph]['load_average_before'] = round(load, 2)
             if {'relays', 'balbot'} <= row.keys():
                 row['p99_ratio_round_trip'] = ratio(row['balbot'], row['relays'], 'round_trip_ms', 'p99')
                 row['p99_ratio_sensor_to_torque'] = ratio(row['balbot'], row['relays'], 'sensor_to_torque_ms', 'p99')
