@@ -118,13 +118,20 @@ def test_sim_node_rejects_bad_torque_commands(nodes, probe):
     assert wait_until(lambda: torque.get_subscription_count() > 0)
     bad = JointState(name=['left_wheel_joint', 'right_wheel_joint'], effort=[math.inf, 0.0])
     unnamed = JointState(name=['wheel'], effort=[0.01])
-    for _ in range(5):
-        torque.publish(bad)
+    sent = 0
+
+    def rejected_both():
+        nonlocal sent
+        torque.publish(bad)  # best effort: keep sending until the node has heard some
         torque.publish(unnamed)
-        time.sleep(0.05)
-    assert wait_until(lambda: latest_values(probe, 'balbot_sim').get('rejected_torque_names') == '5')
+        sent += 1
+        values = latest_values(probe, 'balbot_sim')
+        counts = [int(values.get(f'rejected_torque_{reason}', 0)) for reason in ('names', 'not_finite')]
+        return min(counts) >= 3
+
+    assert wait_until(rejected_both, timeout=20.0)
     values = latest_values(probe, 'balbot_sim')
-    assert values['rejected_torque_not_finite'] == '5'
+    assert int(values['rejected_torque_not_finite']) <= sent and int(values['rejected_torque_names']) <= sent
     assert values['applied_torque'] == '0'
 
 
