@@ -1,9 +1,13 @@
 """Loop latency and rate of the twin graph against a chain of trivial relays (issue 6, part 2).
 
-    ./balbot run python bench/bench_loop.py [--rates 200 500 1000] [--duration 20] [--out bench/results/loop.json]
+    ./balbot run python bench/bench_loop.py [--rates 200 500 1000] [--duration 20] [--rounds 2]
+                                            [--out bench/results/loop.json]
 
-For each sensor rate, in one run and one after the other (never both at
-once: they would share the two cores):
+For each sensor rate, in one run, alternating for ``--rounds`` rounds of
+``--duration`` s each (never both at once: they would share the two cores;
+alternating, a disturbance by other work on the machine hits both alike;
+percentiles are pooled over the rounds, and each round's p99 and the load
+before it are kept in the JSON):
 
 * **relays**: three ``bench/relay_node.py`` processes, a source publishing
   sensor_msgs/Imu at the rate → relay → relay → back to the source;
@@ -194,12 +198,13 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def run_graph(graph, rate, duration, dump=None, held=False):
-    """Start a graph, wait until it runs, record ``duration`` s; returns the analysis."""
+def run_graph(graph, rate, duration, held=False):
+    """Start a graph, wait until it runs, record ``duration`` s; returns the round's records."""
     from sensor_msgs.msg import Imu, JointState
 
     spec = GRAPHS[graph]
     probe = LoopProbe(spec['first'], Imu, spec['last'], Imu if graph == 'relays' else JointState)
+    load = os.getloadavg()[0]
     processes = spec['start'](rate)
     try:
         wait_until_running(probe, processes, graph)
@@ -213,16 +218,11 @@ def run_graph(graph, rate, duration, dump=None, held=False):
         cpu = [cpu_seconds(p.process.pid) - before for p, before in zip(processes, cpu_before, strict=True)]
         time.sleep(DRAIN)
         probe.recording['last'] = False
-        result = analyse(probe.samples['first'], probe.samples['last'], rate, duration)
-        if dump is not None:
-            dump.mkdir(parents=True, exist_ok=True)
-            np.savez(dump / f'{graph}_{rate:g}.npz', first=np.array(probe.samples['first'], dtype=np.int64),
-                     last=np.array(probe.samples['last'], dtype=np.int64))
-        result['cpu_share'] = {p.module if graph == 'balbot' else f'relay_{i}': round(c / duration, 3)
-                               for i, (p, c) in enumerate(zip(processes, cpu, strict=True))}
-        if graph == 'balbot':
-            result['twin'] = twin_report(probe.diagnostics)
-        return result
+        return {'first': list(probe.samples['first']), 'last': list(probe.samples['last']),
+                'cpu_share': {p.module if graph == 'balbot' else f'relay_{i}': c / duration
+                              for i, (p, c) in enumerate(zip(processes, cpu, strict=True))},
+                'twin': twin_report(probe.diagnostics) if graph == 'balbot' else None,
+                'load_average_before': round(load, 2)}
     finally:
         for process in processes:
             process.stop()
@@ -254,8 +254,8 @@ def percentiles_ms(values_ns):
             'max': round(float(values.max()), 4)}
 
 
-def analyse(first, last, rate, duration):
-    """Latencies and losses from the probe's records (see the module docstring)."""
+def analyse_round(first, last, rate):
+    """Latencies [ns] and counts of one round from the probe's records (see the module docstring)."""
     published = [sample[3] for sample in first]  # sequence numbers of everything the probe received
     by_stamp = {}
     for sample in sorted(first, key=lambda sample: sample[1]):
@@ -275,12 +275,9 @@ def analyse(first, last, rate, duration):
     stamps = np.array([sample[0] for sample in first], dtype=np.int64)
     gaps = np.diff(stamps)
     return {
+        'to_torque': to_torque, 'round_trip': round_trip,
         'samples': len(first),
-        'sensor_rate_hz': round(len(first) / duration, 1),
-        'sensor_to_torque_ms': percentiles_ms(to_torque),
-        'round_trip_ms': percentiles_ms(round_trip),
         'lost_samples': lost,
-        'lost_share': round(lost / len(first), 5) if first else None,
         'probe_missed_first': sequence_gaps(published) if published else 0,
         'probe_missed_last': sequence_gaps([sample[3] for sample in last]) if last else 0,
         'last_without_first': sum(1 for stamp, *_ in last if stamps.size and stamps[0] <= stamp <= stamps[-1]
@@ -288,6 +285,33 @@ def analyse(first, last, rate, duration):
         'sensor_ticks_skipped': int(np.sum(np.maximum(np.round(gaps * rate * 1e-9) - 1, 0))) if gaps.size else 0,
         'duplicate_sensor_stamps': len(published) - len(first),
     }
+
+
+COUNTS = ('samples', 'lost_samples', 'probe_missed_first', 'probe_missed_last', 'last_without_first',
+          'sensor_ticks_skipped', 'duplicate_sensor_stamps')
+
+
+def summarize(rounds, rate, duration):
+    """Pooled percentiles and summed counts over the rounds of one graph at one rate."""
+    analysed = [analyse_round(r['first'], r['last'], rate) for r in rounds]
+    to_torque = [value for a in analysed for value in a['to_torque']]
+    round_trip = [value for a in analysed for value in a['round_trip']]
+    summary = {key: sum(a[key] for a in analysed) for key in COUNTS}
+    summary.update(
+        sensor_rate_hz=round(summary['samples'] / (duration * len(rounds)), 1),
+        sensor_to_torque_ms=percentiles_ms(to_torque),
+        round_trip_ms=percentiles_ms(round_trip),
+        lost_share=round(summary['lost_samples'] / summary['samples'], 5) if summary['samples'] else None,
+        cpu_share={name: round(float(np.mean([r['cpu_share'][name] for r in rounds])), 3)
+                   for name in rounds[0]['cpu_share']},
+        rounds=[{'load_average_before': r['load_average_before'],
+                 'round_trip_p99_ms': percentiles_ms(a['round_trip'])['p99'],
+                 'sensor_to_torque_p99_ms': percentiles_ms(a['to_torque'])['p99'], 'lost_samples': a['lost_samples']}
+                for r, a in zip(rounds, analysed, strict=True)],
+    )
+    if rounds[0]['twin'] is not None:
+        summary['twin'] = [r['twin'] for r in rounds]
+    return summary
 
 
 def ratio(balbot, relays, key, stat):
@@ -303,8 +327,8 @@ def print_table(results):
             r = row[graph]
             t, rt = r['sensor_to_torque_ms'], r['round_trip_ms']
             ratio_text = f'{row["p99_ratio_round_trip"]:.2f}' if graph == 'balbot' else ''
-            twin = r.get('twin', {}).get('balbot_sim', {})
-            twin_text = ('fell' if twin.get('fallen') == 'True' else 'up') if twin else ''
+            twins = [report.get('balbot_sim', {}) for report in r.get('twin', [])]
+            twin_text = ('fell' if any(t.get('fallen') == 'True' for t in twins) else 'up') if twins else ''
             print(f'{rate:>5} {graph:>7} {t["p50"]:>8.3f}/{t["p99"]:.3f}/{t["max"]:.3f} '
                   f'{rt["p50"]:>10.3f}/{rt["p99"]:.3f}/{rt["max"]:.3f} {r["lost_samples"]:>5} '
                   f'{r["sensor_ticks_skipped"]:>7} {ratio_text:>9} {twin_text:>8}')
@@ -313,7 +337,8 @@ def print_table(results):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rates', type=float, nargs='+', default=[200, 500, 1000], help='sensor rates [Hz]')
-    parser.add_argument('--duration', type=float, default=20.0, help='seconds measured per graph and rate')
+    parser.add_argument('--duration', type=float, default=20.0, help='seconds measured per graph, rate and round')
+    parser.add_argument('--rounds', type=int, default=2, help='rounds per rate, relays and balbot alternating')
     parser.add_argument('--graphs', nargs='+', default=['relays', 'balbot'], choices=list(GRAPHS))
     parser.add_argument('--out', type=Path, default=Path(__file__).parent / 'results' / 'loop.json')
     parser.add_argument('--dump', type=Path, help='also save the raw probe records (.npz) here')
@@ -331,12 +356,18 @@ def main(argv=None):
     load_before = os.getloadavg()[0]
     try:
         for rate in args.rates:
-            row = {}
-            for graph in args.graphs:
-                load = os.getloadavg()[0]
-                print(f'[bench_loop] {graph} at {rate:g} Hz for {args.duration:g} s (load {load:.2f})', flush=True)
-                row[graph] = run_graph(graph, rate, args.duration, args.dump, args.held)
-                row[graph]['load_average_before'] = round(load, 2)
+            rounds = {graph: [] for graph in args.graphs}
+            for index in range(args.rounds):  # alternate, so a disturbance hits both graphs alike
+                for graph in args.graphs:
+                    print(f'[bench_loop] {graph} at {rate:g} Hz for {args.duration:g} s, round {index + 1} '
+                          f'(load {os.getloadavg()[0]:.2f})', flush=True)
+                    rounds[graph].append(run_graph(graph, rate, args.duration, args.held))
+                    if args.dump is not None:
+                        args.dump.mkdir(parents=True, exist_ok=True)
+                        np.savez(args.dump / f'{graph}_{rate:g}_{index}.npz',
+                                 first=np.array(rounds[graph][-1]['first'], dtype=np.int64),
+                                 last=np.array(rounds[graph][-1]['last'], dtype=np.int64))
+            row = {graph: summarize(rounds[graph], rate, args.duration) for graph in args.graphs}
             if {'relays', 'balbot'} <= row.keys():
                 row['p99_ratio_round_trip'] = ratio(row['balbot'], row['relays'], 'round_trip_ms', 'p99')
                 row['p99_ratio_sensor_to_torque'] = ratio(row['balbot'], row['relays'], 'sensor_to_torque_ms', 'p99')
@@ -345,7 +376,8 @@ def main(argv=None):
         rclpy.try_shutdown()
     document = {'machine': machine_description(), 'load_average_1min': {'before': load_before,
                                                                           'after': os.getloadavg()[0]},
-                'duration_s': args.duration, 'twin': 'held' if args.held else 'released, balancing',
+                'duration_s': args.duration, 'rounds': args.rounds,
+                'twin': 'held' if args.held else 'released, balancing',
                 'results': results}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(document, indent=2) + '\n')
