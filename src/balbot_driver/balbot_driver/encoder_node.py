@@ -15,10 +15,7 @@ reset to zero, as an Arduino does when its port opens).
 """
 
 import math
-import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
@@ -31,6 +28,7 @@ from balbot_driver.node_support import (
     declare,
     load_parameter_set,
     monotonic,
+    run_driver,
 )
 from balbot_driver.serial_link import PORT_ERRORS, SerialLink
 from balbot_driver.timing import Backoff
@@ -176,21 +174,7 @@ class EncoderNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = EncoderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigurationError as error:
-        rclpy.logging.get_logger('encoder_node').fatal(f'bad parameter: {error}')
-        sys.exit(1)
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_driver(EncoderNode, 'encoder_node', EncoderNode.close, args)
 
 
 if __name__ == '__main__':

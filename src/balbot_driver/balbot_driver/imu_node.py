@@ -23,11 +23,8 @@ that is how the tests run the real node without a chip.
 """
 
 import math
-import sys
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
@@ -41,6 +38,7 @@ from balbot_driver.node_support import (
     declare,
     load_parameter_set,
     monotonic,
+    run_driver,
 )
 from balbot_driver.timing import Backoff
 from balbot_model.health import ERROR, Health
@@ -260,21 +258,7 @@ def _non_negative(value):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ImuNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigurationError as error:
-        rclpy.logging.get_logger('imu_node').fatal(f'bad parameter: {error}')
-        sys.exit(1)
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_driver(ImuNode, 'imu_node', ImuNode.close, args)
 
 
 if __name__ == '__main__':

@@ -1,23 +1,54 @@
-"""What the three driver nodes share: parameter declaration, diagnostics, timing.
+"""What the three driver nodes share: parameter declaration, diagnostics, timing, main().
 
 Kept apart from the device cores (which never import rclpy) and small: a
-parameter helper, a runtime-change validator and a 1 Hz diagnostics publisher.
+parameter helper, a runtime-change validator, a 1 Hz diagnostics publisher
+and the drivers' common ``main`` body.
 """
 
+import sys
 import time
 
+import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from balbot_model import params
 from balbot_model.health import to_diagnostic_status
+from balbot_model.shutdown import interrupt_on_signals
 
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class ConfigurationError(ValueError):
     """A parameter is out of range at start-up; the node exits with this message."""
+
+
+def run_driver(node_class, name, release, args=None):
+    """A driver's main(): spin until Ctrl-C or SIGTERM, then ``release(node)`` the device.
+
+    Signals raise KeyboardInterrupt (:mod:`balbot_model.shutdown`), so the
+    device is released (motors coasted, ports closed) with the context alive
+    and no traceback; a bad parameter exits with status 1 and one line.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    interrupt_on_signals()
+    node = None
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigurationError as error:
+        rclpy.logging.get_logger(name).fatal(f'bad parameter: {error}')
+        sys.exit(1)
+    finally:
+        if node is not None:
+            release(node)
+            node.destroy_node()
+        rclpy.try_shutdown()
 
 
 def declare(node, name, default, description, read_only=True):

@@ -21,10 +21,7 @@ and it is reopened with backoff. On shutdown both motors coast.
 """
 
 import math
-import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.time import Time
@@ -38,6 +35,7 @@ from balbot_driver.node_support import (
     declare,
     load_parameter_set,
     monotonic,
+    run_driver,
 )
 from balbot_driver.qik_device import QikDevice, QikError
 from balbot_driver.serial_link import PORT_ERRORS, SerialLink
@@ -348,21 +346,7 @@ def _in_supply_range(value):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = QikNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigurationError as error:
-        rclpy.logging.get_logger('qik_node').fatal(f'bad parameter: {error}')
-        sys.exit(1)
-    finally:
-        if node is not None:
-            node.coast_and_close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_driver(QikNode, 'qik_node', QikNode.coast_and_close, args)
 
 
 if __name__ == '__main__':
