@@ -78,3 +78,17 @@ def test_after_a_physics_overrun_samples_stay_unique(sim):
     assert node.health.rejected['physics_overrun'] == 1
     assert len(set(stamps)) == len(stamps) == 1050
     assert stamps == sorted(stamps)
+
+
+def test_a_torque_command_before_a_late_tick_does_not_make_it_repeat_a_sample(sim):
+    from sensor_msgs.msg import JointState
+
+    node, clock, stamps = sim
+    tick_at(node, clock, 1 * MS + 900_000)  # the timer's phase: 0.9 ms into each step
+    clock.ns = START + 3 * MS + 100_000  # a late command integrates the twin to 3 ms ...
+    node.on_wheel_torque(JointState(name=['left_wheel_joint', 'right_wheel_joint'], effort=[0.0, 0.0]))
+    tick_at(node, clock, 3 * MS + 200_000)  # ... before the tick due at 2.9 ms runs: it senses the 3 ms state
+    tick_at(node, clock, 3 * MS + 900_000)  # the 3.9 ms instant finds no newer state
+    tick_at(node, clock, 4 * MS + 900_000)
+    assert [stamp - START for stamp in stamps] == [1 * MS, 3 * MS, 4 * MS]
+    assert node.samples_missed == 1

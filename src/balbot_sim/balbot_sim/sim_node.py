@@ -10,7 +10,8 @@ instants t0 + k / ``rate``, t0 being the first tick of the run (at the last
 physics step before each instant), each at most once: a timer tick a little
 early or late neither repeats a sample nor skips one, whatever the timer's
 phase against the physics steps; ticks late by more than half a period skip
-samples and are counted (``samples_missed``).
+samples, and so does a late tick that finds the twin already moved on by a
+torque command to a state it sensed; both are counted (``samples_missed``).
 ``sim/state`` is only published while someone subscribes to it.
 
 Services: ``sim/reset``, ``sim/release`` (let go of a held robot) and
@@ -121,6 +122,7 @@ class SimNode(Node):
         self.origin = self.now_ns()  # clock at the start of the run [ns]
         self.first_tick = None  # simulated time of the run's first sensor tick [s]
         self.last_sample = -1  # index k of the last sensor instant published
+        self.last_sensed = None  # simulated time of the last state published [s]
         self.samples_missed = 0
         self.pushed_automatically = False
         if self.hold_time == 0.0:
@@ -212,6 +214,12 @@ class SimNode(Node):
             self.samples_missed += sample - self.last_sample - 1
         self.last_sample = sample
         self.sync(self.first_tick + sample / self.rate + INSTANT_TOLERANCE)
+        if self.last_sensed is not None and self.twin.time <= self.last_sensed:
+            # A torque command arriving before this late tick moved the twin past the instant,
+            # and that state went out last time: nothing new to sense.
+            self.samples_missed += 1
+            return
+        self.last_sensed = self.twin.time
         self.stamp.sec, self.stamp.nanosec = divmod(self.origin + int(self.twin.time * 1e9), 1_000_000_000)
         self.publish_sensors()
         if self.command_received is not None and not self.command_is_fresh():
