@@ -28,12 +28,13 @@ from balbot_driver.node_support import (
     declare,
     load_parameter_set,
     monotonic,
+    report_fault,
     run_driver,
 )
 from balbot_driver.serial_link import PORT_ERRORS, SerialLink
 from balbot_driver.timing import Backoff
 from balbot_driver.wheel_odometry import RejectedReadingError, WheelOdometry
-from balbot_model.health import ERROR, Health
+from balbot_model.health import Health
 from balbot_model.motor import GearedMotor
 
 JOINT_NAMES = ['left_wheel_joint', 'right_wheel_joint']
@@ -163,11 +164,7 @@ class EncoderNode(Node):
         self.published += 1
         self.health.record('published', self.published)
 
-    def _report_fault(self, message):
-        self.health.set_fault(message, ERROR)
-        if message != self.last_logged_fault:
-            self.get_logger().error(message)
-            self.last_logged_fault = message
+    _report_fault = report_fault
 
     def close(self):
         self.link.close()

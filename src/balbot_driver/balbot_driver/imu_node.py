@@ -38,10 +38,11 @@ from balbot_driver.node_support import (
     declare,
     load_parameter_set,
     monotonic,
+    report_fault,
     run_driver,
 )
 from balbot_driver.timing import Backoff
-from balbot_model.health import ERROR, Health
+from balbot_model.health import Health
 
 
 class ImuNode(Node):
@@ -241,11 +242,7 @@ class ImuNode(Node):
         self.published += 1
         self.health.record('published', self.published)
 
-    def _report_fault(self, message):
-        self.health.set_fault(message, ERROR)
-        if message != self.last_logged_fault:
-            self.get_logger().error(message)
-            self.last_logged_fault = message
+    _report_fault = report_fault
 
     def close(self):
         if self.bus is not None:

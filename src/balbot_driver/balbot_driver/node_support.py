@@ -16,7 +16,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from balbot_model import params
-from balbot_model.health import to_diagnostic_status
+from balbot_model.health import ERROR, to_diagnostic_status
 from balbot_model.shutdown import interrupt_on_signals
 
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -24,6 +24,14 @@ DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 class ConfigurationError(ValueError):
     """A parameter is out of range at start-up; the node exits with this message."""
+
+
+def report_fault(node, message):
+    """Set a standing ERROR in ``node.health``; log it once, not every cycle it persists."""
+    node.health.set_fault(message, ERROR)
+    if message != node.last_logged_fault:
+        node.get_logger().error(message)
+        node.last_logged_fault = message
 
 
 def run_driver(node_class, name, release, args=None):

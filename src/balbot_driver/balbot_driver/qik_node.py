@@ -35,13 +35,14 @@ from balbot_driver.node_support import (
     declare,
     load_parameter_set,
     monotonic,
+    report_fault,
     run_driver,
 )
 from balbot_driver.qik_device import QikDevice, QikError
 from balbot_driver.serial_link import PORT_ERRORS, SerialLink
 from balbot_driver.timing import Backoff, Freshness
 from balbot_driver.wheel_drive import WheelDrive
-from balbot_model.health import ERROR, WARN, Health
+from balbot_model.health import WARN, Health
 
 WHEELS = ('left_wheel_joint', 'right_wheel_joint')
 QIK_SUPPLY_RANGE = (4.5, 13.5)  # V, the Qik 2s9v1's motor supply range
@@ -325,11 +326,7 @@ class QikNode(Node):
         elif self.health.fault is not None:
             self.health.clear_fault()
 
-    def _report_fault(self, message):
-        self.health.set_fault(message, ERROR)
-        if message != self.last_logged_fault:
-            self.get_logger().error(message)
-            self.last_logged_fault = message
+    _report_fault = report_fault
 
     def coast_and_close(self):
         """Both motors coast, then the port closes (shutdown)."""
