@@ -38,7 +38,7 @@ import numpy as np
 from balbot_analysis import metrics
 from balbot_analysis.bag_io import BagError
 from balbot_analysis.signals import header_stamps_ns, imu_series, joint_series
-from balbot_model.motor import GearedMotor
+from balbot_model.actuator import stall_limited_torque
 
 TRUTH, ESTIMATE, RAW_IMU, FILTERED_IMU, TORQUE = 'sim/state', 'state', 'imu/data_raw', 'imu/data', 'wheel_torque'
 DIAGNOSTICS = 'diagnostic_msgs/msg/DiagnosticArray'
@@ -64,8 +64,7 @@ class AnalysisOptions:
 
 def inferred_max_torque(robot):
     """Per-wheel torque limit lqr_node applies by default [N·m] (its ``default_max_torque`` / count)."""
-    stall = robot.motor.count * GearedMotor(robot.motor).stall_torque(robot.drive.battery_voltage)
-    return min(stall, robot.drive.torque_limit) / robot.motor.count
+    return stall_limited_torque(robot) / robot.motor.count
 
 
 @dataclass

@@ -34,10 +34,10 @@ from balbot_controller.balance_controller import BalanceController
 from balbot_controller.lqr_design import WeightError, design_lqr
 from balbot_controller.watchdog import Watchdog
 from balbot_model import params
+from balbot_model.actuator import stall_limited_torque
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health, to_diagnostic_status
 from balbot_model.linearization import linearize
-from balbot_model.motor import GearedMotor
 from balbot_model.shutdown import interrupt_on_signals
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
@@ -48,10 +48,7 @@ QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
 QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
-def default_max_torque(robot):
-    """What both motors give at stall on the battery, within drive.torque_limit [N·m]."""
-    stall = robot.motor.count * GearedMotor(robot.motor).stall_torque(robot.drive.battery_voltage)
-    return min(stall, robot.drive.torque_limit)
+default_max_torque = stall_limited_torque  # the max_torque default [N·m]
 
 
 class LqrNode(Node):

@@ -19,6 +19,19 @@ import math
 
 import numpy as np
 
+from balbot_model.motor import GearedMotor
+
+
+def stall_limited_torque(robot):
+    """Largest total τ0 the drive can give: both motors' stall torque on the
+    battery, within ``drive.torque_limit`` [N·m]. lqr_node saturates here by
+    default, so analyze counts saturation against the same figure.
+
+    :param robot: :class:`~balbot_model.params.RobotParameters`.
+    """
+    stall = robot.motor.count * GearedMotor(robot.motor).stall_torque(robot.drive.battery_voltage)
+    return min(stall, robot.drive.torque_limit)
+
 
 def capped_torque(commanded, drive):
     """The commanded total torque τ0 limited to ±``drive.torque_limit`` [N·m].
