@@ -67,6 +67,11 @@ class WheeledPendulum:
         :param push_height: where it acts, above the axle along the body [m].
         """
         state = np.asarray(state, dtype=float)
+        on_wheel, on_body = self._forces(state, torque, push_force, push_height)
+        return np.stack(np.broadcast_arrays(on_wheel, on_body), axis=-1)
+
+    def _forces(self, state, torque, push_force, push_height):
+        """(φ-row, θ-row) of :meth:`generalized_forces`, unstacked: the twin calls it 4 times per 1 ms step."""
         phi_dot, theta, theta_dot = state[..., PHI_DOT], state[..., THETA], state[..., THETA_DOT]
         hinge = self.body.bearing_damping * (phi_dot - theta_dot)
         floor = self.body.rolling_damping * phi_dot
@@ -74,29 +79,34 @@ class WheeledPendulum:
         # F·δx_point with x_point = Rφ + h sinθ.
         push_phi = push_force * self.body.wheel_radius
         push_theta = push_force * push_height * np.cos(theta)
-        on_wheel = torque - hinge - floor + push_phi
-        on_body = -torque + hinge + push_theta
-        return np.stack(np.broadcast_arrays(on_wheel, on_body), axis=-1)
+        return torque - hinge - floor + push_phi, -torque + hinge + push_theta
 
     def accelerations(self, state, torque, push_force=0.0, push_height=0.0):
         """[φ̈, θ̈] from eq. 21 solved for q̈ [rad/s²]."""
         state = np.asarray(state, dtype=float)
+        return np.stack(self._accelerations(state, torque, push_force, push_height), axis=-1)
+
+    def _accelerations(self, state, torque, push_force, push_height):
+        """(φ̈, θ̈) by Cramer's rule on the 2×2 M(θ) of :meth:`mass_matrix`, without building it."""
         theta, theta_dot = state[..., THETA], state[..., THETA_DOT]
-        forces = self.generalized_forces(state, torque, push_force, push_height)
-        rhs_phi = forces[..., 0] + self.coupling * np.sin(theta) * theta_dot**2
-        rhs_theta = forces[..., 1] + self.gravity_term * np.sin(theta)
-        m = self.mass_matrix(theta)
-        a, b, d = m[..., 0, 0], m[..., 0, 1], m[..., 1, 1]
+        force_phi, force_theta = self._forces(state, torque, push_force, push_height)
+        sin_theta = np.sin(theta)
+        rhs_phi = force_phi + self.coupling * sin_theta * theta_dot**2
+        rhs_theta = force_theta + self.gravity_term * sin_theta
+        a, d = self.wheel_term, self.body_term
+        b = self.coupling * np.cos(theta) - self.body.geared_rotor_inertia
         determinant = a * d - b * b
-        phi_ddot = (d * rhs_phi - b * rhs_theta) / determinant
-        theta_ddot = (a * rhs_theta - b * rhs_phi) / determinant
-        return np.stack([phi_ddot, theta_ddot], axis=-1)
+        return (d * rhs_phi - b * rhs_theta) / determinant, (a * rhs_theta - b * rhs_phi) / determinant
 
     def derivative(self, state, torque, push_force=0.0, push_height=0.0):
         """ẋ = f(x, τ0) for the state vector documented above."""
         state = np.asarray(state, dtype=float)
-        accelerations = self.accelerations(state, torque, push_force, push_height)
-        return np.concatenate([state[..., PHI_DOT:], accelerations], axis=-1)
+        phi_ddot, theta_ddot = np.broadcast_arrays(*self._accelerations(state, torque, push_force, push_height))
+        derivative = np.empty(phi_ddot.shape + (4,))
+        derivative[..., :PHI_DOT] = state[..., PHI_DOT:]
+        derivative[..., PHI_DOT] = phi_ddot
+        derivative[..., THETA_DOT] = theta_ddot
+        return derivative
 
     def kinetic_energy(self, state):
         """E_k of eq. 12 (plus the geared rotors' ½Jr(φ̇ − θ̇)²) [J]."""
@@ -115,13 +125,17 @@ class WheeledPendulum:
         return self.kinetic_energy(state) + self.potential_energy(state)
 
 
-def rk4_step(dynamics, state, torque, dt, push_force=0.0, push_height=0.0):
-    """One classical Runge-Kutta step with τ0 and the push held over ``dt``."""
+def rk4_step(dynamics, state, torque, dt, push_force=0.0, push_height=0.0, start_derivative=None):
+    """One classical Runge-Kutta step with τ0 and the push held over ``dt``.
+
+    :param start_derivative: f(state) if the caller has it already (the twin
+        needs it for the IMU), saving one of the four evaluations.
+    """
 
     def f(x):
         return dynamics.derivative(x, torque, push_force, push_height)
 
-    k1 = f(state)
+    k1 = f(state) if start_derivative is None else start_derivative
     k2 = f(state + 0.5 * dt * k1)
     k3 = f(state + 0.5 * dt * k2)
     k4 = f(state + dt * k3)

@@ -100,8 +100,9 @@ class Twin:
             return
         force, height = self.push_load()
         total = float(self.applied.sum())
-        self.accelerations = self.dynamics.accelerations(self.state, total, force, height)
-        self.state = rk4_step(self.dynamics, self.state, total, dt, force, height)
+        start = self.dynamics.derivative(self.state, total, force, height)
+        self.accelerations = start[PHI_DOT:]
+        self.state = rk4_step(self.dynamics, self.state, total, dt, force, height, start_derivative=start)
         self.time += dt
         if self.detect_fall():
             self.fallen = True
