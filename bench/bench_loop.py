@@ -144,14 +144,15 @@ class LoopProbe:
         self.node.destroy_node()
 
 
-def start_relays(rate):
+def start_relays(rate, executor='default'):
     """The floor: source → relay → relay → source, all trivial."""
     from balbot_sim.processes import NodeProcess
 
     chain = [('relay_source', {'rate': float(rate), 'output': 'relay/imu', 'input': 'relay/end'}),
              ('relay_a', {'input': 'relay/imu', 'output': 'relay/mid'}),
              ('relay_b', {'input': 'relay/mid', 'output': 'relay/end'})]
-    return [NodeProcess('bench.relay_node', name=name, params=params, params_file=PARAMS_FILE)
+    return [NodeProcess('bench.relay_node', name=name, params={**params, 'executor': executor},
+                        params_file=PARAMS_FILE)
             for name, params in chain]
 
 
@@ -168,8 +169,10 @@ def start_twin(rate):
 
 GRAPHS = {
     'relays': {'start': start_relays, 'first': 'relay/imu', 'last': 'relay/end'},
+    'relays_events': {'start': lambda rate: start_relays(rate, 'events'), 'first': 'relay/imu', 'last': 'relay/end'},
     'balbot': {'start': start_twin, 'first': 'imu/data_raw', 'last': 'wheel_torque'},
 }
+FLOORS = ('relays', 'relays_events')  # the balbot graph's p99 is reported as a ratio to each
 
 
 def twin_chain_running(probe):
@@ -203,7 +206,7 @@ def run_graph(graph, rate, duration, held=False):
     from sensor_msgs.msg import Imu, JointState
 
     spec = GRAPHS[graph]
-    probe = LoopProbe(spec['first'], Imu, spec['last'], Imu if graph == 'relays' else JointState)
+    probe = LoopProbe(spec['first'], Imu, spec['last'], JointState if graph == 'balbot' else Imu)
     load = os.getloadavg()[0]
     processes = spec['start'](rate)
     try:
@@ -319,19 +322,33 @@ def ratio(balbot, relays, key, stat):
     return round(value / floor, 3) if floor and value is not None else None
 
 
+def add_ratios(row):
+    """balbot's p99 over each floor's measured in the same run, ``p99_ratio_round_trip[_events]``."""
+    for floor in FLOORS:
+        if {floor, 'balbot'} <= row.keys():
+            suffix = '' if floor == 'relays' else '_events'
+            row[f'p99_ratio_round_trip{suffix}'] = ratio(row['balbot'], row[floor], 'round_trip_ms', 'p99')
+            row[f'p99_ratio_sensor_to_torque{suffix}'] = ratio(row['balbot'], row[floor], 'sensor_to_torque_ms', 'p99')
+
+
+def ratio_text(row):
+    return ' / '.join(f'{row[key]:.2f}' if key in row else '-'
+                      for key in ('p99_ratio_round_trip', 'p99_ratio_round_trip_events'))
+
+
 def print_table(results):
-    print(f'{"rate":>5} {"graph":>7} {"to torque p50/p99/max ms":>26} {"round trip p50/p99/max ms":>27} '
-          f'{"lost":>5} {"skipped":>7} {"p99 ratio":>9} {"twin":>8}')
+    print(f'{"rate":>5} {"graph":>13} {"to torque p50/p99/max ms":>26} {"round trip p50/p99/max ms":>27} '
+          f'{"lost":>5} {"skipped":>7} {"p99 ratio (default/events floor)":>33} {"twin":>5}')
     for rate, row in results.items():
-        for graph in ('relays', 'balbot'):
+        for graph in (g for g in GRAPHS if g in row):
             r = row[graph]
             t, rt = r['sensor_to_torque_ms'], r['round_trip_ms']
-            ratio_text = f'{row["p99_ratio_round_trip"]:.2f}' if graph == 'balbot' else ''
+            ratios = ratio_text(row) if graph == 'balbot' else ''
             twins = [report.get('balbot_sim', {}) for report in r.get('twin', [])]
             twin_text = ('fell' if any(t.get('fallen') == 'True' for t in twins) else 'up') if twins else ''
-            print(f'{rate:>5} {graph:>7} {t["p50"]:>8.3f}/{t["p99"]:.3f}/{t["max"]:.3f} '
+            print(f'{rate:>5} {graph:>13} {t["p50"]:>8.3f}/{t["p99"]:.3f}/{t["max"]:.3f} '
                   f'{rt["p50"]:>10.3f}/{rt["p99"]:.3f}/{rt["max"]:.3f} {r["lost_samples"]:>5} '
-                  f'{r["sensor_ticks_skipped"]:>7} {ratio_text:>9} {twin_text:>8}')
+                  f'{r["sensor_ticks_skipped"]:>7} {ratios:>33} {twin_text:>5}')
 
 
 def main(argv=None):
@@ -339,7 +356,7 @@ def main(argv=None):
     parser.add_argument('--rates', type=float, nargs='+', default=[200, 500, 1000], help='sensor rates [Hz]')
     parser.add_argument('--duration', type=float, default=20.0, help='seconds measured per graph, rate and round')
     parser.add_argument('--rounds', type=int, default=2, help='rounds per rate, relays and balbot alternating')
-    parser.add_argument('--graphs', nargs='+', default=['relays', 'balbot'], choices=list(GRAPHS))
+    parser.add_argument('--graphs', nargs='+', default=list(GRAPHS), choices=list(GRAPHS))
     parser.add_argument('--out', type=Path, default=Path(__file__).parent / 'results' / 'loop.json')
     parser.add_argument('--dump', type=Path, help='also save the raw probe records (.npz) here')
     parser.add_argument('--held', action='store_true',
@@ -368,9 +385,7 @@ def main(argv=None):
                                  first=np.array(rounds[graph][-1]['first'], dtype=np.int64),
                                  last=np.array(rounds[graph][-1]['last'], dtype=np.int64))
             row = {graph: summarize(rounds[graph], rate, args.duration) for graph in args.graphs}
-            if {'relays', 'balbot'} <= row.keys():
-                row['p99_ratio_round_trip'] = ratio(row['balbot'], row['relays'], 'round_trip_ms', 'p99')
-                row['p99_ratio_sensor_to_torque'] = ratio(row['balbot'], row['relays'], 'sensor_to_torque_ms', 'p99')
+            add_ratios(row)
             results[f'{rate:g}'] = row
     finally:
         rclpy.try_shutdown()
@@ -381,8 +396,7 @@ def main(argv=None):
                 'results': results}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(document, indent=2) + '\n')
-    if all({'relays', 'balbot'} <= row.keys() for row in results.values()):
-        print_table(results)
+    print_table(results)
     print(f'[bench_loop] wrote {args.out}')
     return document
 

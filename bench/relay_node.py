@@ -10,22 +10,30 @@ Three of these stand in for sim_node → kalman_node → lqr_node → sim_node:
   ``input`` unchanged on ``output``, so the stamp is carried as kalman_node
   and lqr_node carry it.
 
-Same QoS as the balbot graph (``qos_profile_sensor_data``) and the default
-executor (``rclpy.spin``). Started by bench_loop as
-``python -m bench.relay_node --ros-args -p rate:=... -p input:=... -p output:=...``.
+Same QoS as the balbot graph (``qos_profile_sensor_data``). ``executor``
+picks the executor: ``default`` is ``rclpy.spin``'s SingleThreadedExecutor
+(the floor the issue asks for), ``events`` the EventsExecutor the balbot
+nodes spin on (the floor with their executor). Started by bench_loop as
+``python -m bench.relay_node --ros-args -p rate:=... -p input:=... -p output:=... -p executor:=...``.
 """
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
+
+from balbot_model.shutdown import spin_until_stopped
 
 
 class RelayNode(Node):
     def __init__(self):
         super().__init__('relay_node')
         rate = self.declare_parameter('rate', 0.0).value
+        self.executor_name = self.declare_parameter('executor', 'default').value
+        if self.executor_name not in ('default', 'events'):
+            raise ValueError(f"executor must be 'default' or 'events', got {self.executor_name!r}")
         self.output = self.create_publisher(Imu, self.declare_parameter('output', 'relay/out').value,
                                             qos_profile_sensor_data)
         callback = self.on_end if rate > 0.0 else self.output.publish
@@ -47,7 +55,11 @@ class RelayNode(Node):
 def main(args=None):
     rclpy.init(args=args)
     try:
-        rclpy.spin(RelayNode())
+        node = RelayNode()
+        if node.executor_name == 'default':
+            rclpy.spin(node)
+        else:
+            spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

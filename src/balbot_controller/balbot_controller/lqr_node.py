@@ -24,6 +24,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
@@ -38,7 +39,7 @@ from balbot_model.actuator import stall_limited_torque
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health, to_diagnostic_status
 from balbot_model.linearization import linearize
-from balbot_model.shutdown import interrupt_on_signals
+from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 # This node's topics go without rclpy's default QoS-event handlers (a warning on an
@@ -198,11 +199,11 @@ class LqrNode(Node):
 def main(args=None):
     # See balbot_model.shutdown: the context stays alive to send zero torque.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    interrupt_on_signals()
+    stop_on_signals()
     node = None
     try:
         node = LqrNode()
-        rclpy.spin(node)
+        spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, WeightError) as error:  # a bad parameter or parameter file

@@ -12,12 +12,13 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from balbot_model import params
 from balbot_model.health import ERROR, to_diagnostic_status
-from balbot_model.shutdown import interrupt_on_signals
+from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -37,16 +38,16 @@ def report_fault(node, message):
 def run_driver(node_class, name, release, args=None):
     """A driver's main(): spin until Ctrl-C or SIGTERM, then ``release(node)`` the device.
 
-    Signals raise KeyboardInterrupt (:mod:`balbot_model.shutdown`), so the
+    A signal ends the spin between callbacks (:mod:`balbot_model.shutdown`), so the
     device is released (motors coasted, ports closed) with the context alive
     and no traceback; a bad parameter exits with status 1 and one line.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    interrupt_on_signals()
+    stop_on_signals()
     node = None
     try:
         node = node_class()
-        rclpy.spin(node)
+        spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigurationError as error:

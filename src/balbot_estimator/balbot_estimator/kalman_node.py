@@ -17,6 +17,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
@@ -28,7 +29,7 @@ from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import params
 from balbot_model.health import WARN, Health, to_diagnostic_status
-from balbot_model.shutdown import interrupt_on_signals
+from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 UNESTIMATED_VARIANCE = math.pi**2
@@ -159,9 +160,9 @@ class KalmanNode(Node):
 
 def main(args=None):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    interrupt_on_signals()
+    stop_on_signals()
     try:
-        rclpy.spin(KalmanNode())
+        spin_until_stopped(EventsExecutor(), KalmanNode(), rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:  # a bad parameter or parameter file

@@ -27,6 +27,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
@@ -36,7 +37,7 @@ from std_srvs.srv import Trigger
 from balbot_model import params
 from balbot_model.dynamics import STATE_NAMES
 from balbot_model.health import ERROR, WARN, Health, to_diagnostic_status
-from balbot_model.shutdown import interrupt_on_signals
+from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 from balbot_sim.sensors import EncoderModel, ImuModel
 from balbot_sim.twin import Push, Twin
 
@@ -292,9 +293,9 @@ class SimNode(Node):
 
 def main(args=None):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    interrupt_on_signals()
+    stop_on_signals()
     try:
-        rclpy.spin(SimNode())
+        spin_until_stopped(EventsExecutor(), SimNode(), rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:  # a bad parameter or parameter file
