@@ -1,6 +1,7 @@
 """The closed loop over DDS: sim_node, kalman_node and lqr_node as separate processes."""
 
 import math
+import signal
 import time
 
 import numpy as np
@@ -122,15 +123,21 @@ def test_killing_the_estimator_zeroes_the_torque_within_three_periods(nodes, pro
     assert all(torque == 0.0 for t, torque in after if t >= first_zero)
 
 
+@pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize('module', ['balbot_sim.sim_node', 'balbot_estimator.kalman_node',
                                     'balbot_controller.lqr_node'])
-def test_nodes_stop_cleanly_on_sigint(nodes, probe, module):
-    name = module.rsplit('.', 1)[-1] + '_sigint'
+def test_nodes_stop_cleanly_on_a_signal(nodes, probe, module, stop_signal):
+    name = module.rsplit('.', 1)[-1] + '_stop'
     process = nodes(module, name=name)
     deadline = time.monotonic() + 30.0
     while name not in probe.node.get_node_names() and time.monotonic() < deadline:
         time.sleep(0.2)
     time.sleep(0.5)  # past start-up, spinning
     assert process.alive()
-    assert process.stop() == 0
-    assert 'Traceback' not in process.output()
+    started = time.monotonic()
+    assert process.stop(stop_signal) == 0
+    assert time.monotonic() - started < 2.0
+    output = process.output()
+    # FATAL is how EventsExecutor logs an exception escaping a callback: a signal must end the spin
+    # between callbacks, not raise inside one.
+    assert 'Traceback' not in output and 'FATAL' not in output and 'Exception in' not in output

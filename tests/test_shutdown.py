@@ -1,0 +1,81 @@
+"""balbot_model.shutdown: a signal ends the spin between callbacks, never inside one."""
+
+import os
+import signal
+
+import pytest
+
+from balbot_model import shutdown
+
+
+class ScriptedExecutor:
+    """Stands in for an rclpy executor: each spin_once runs the next scripted 'callback'."""
+
+    def __init__(self, callbacks):
+        self.callbacks = list(callbacks)
+        self.nodes = []
+        self.timeouts = []
+        self.finished = []
+
+    def add_node(self, node):
+        self.nodes.append(node)
+
+    def spin_once(self, timeout_sec=None):
+        self.timeouts.append(timeout_sec)
+        index = len(self.timeouts) - 1
+        if index < len(self.callbacks):
+            self.callbacks[index]()
+            self.finished.append(index)
+
+
+@pytest.fixture
+def restore_handlers():
+    saved = {signum: signal.getsignal(signum) for signum in shutdown.STOP_SIGNALS}
+    yield
+    for signum, handler in saved.items():
+        signal.signal(signum, handler)
+
+
+def signal_self(signum):
+    def callback():
+        os.kill(os.getpid(), signum)
+        # Python runs the handler right here, mid-callback; it must not raise.
+        callback.survived = True
+
+    return callback
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_in_a_callback_lets_it_finish_and_ends_the_spin(restore_handlers, signum):
+    shutdown.stop_on_signals()
+    raiser = signal_self(signum)
+    executor = ScriptedExecutor([lambda: None, raiser, lambda: None])
+    shutdown.spin_until_stopped(executor, 'node', lambda: True)
+    assert raiser.survived
+    assert executor.finished == [0, 1]  # the third callback never ran
+    assert executor.nodes == ['node']
+    assert shutdown.stop_requested() == signal.Signals(signum).name
+
+
+def test_every_wait_has_a_timeout(restore_handlers):
+    # EventsExecutor.spin_once() without one busy-loops and runs nothing (rclpy 7.1.6 wheels).
+    shutdown.stop_on_signals()
+    executor = ScriptedExecutor([lambda: None] * 3 + [signal_self(signal.SIGINT)])
+    shutdown.spin_until_stopped(executor, 'node', lambda: True)
+    assert executor.timeouts == [shutdown.SPIN_TIMEOUT] * 4 and 0.0 < shutdown.SPIN_TIMEOUT <= 0.5
+
+
+def test_a_shut_down_context_ends_the_spin_without_a_signal(restore_handlers):
+    shutdown.stop_on_signals()
+    calls = iter([True, True, False])
+    executor = ScriptedExecutor([lambda: None] * 5)
+    shutdown.spin_until_stopped(executor, 'node', lambda: next(calls))
+    assert executor.finished == [0, 1] and shutdown.stop_requested() is None
+
+
+def test_a_signal_before_spinning_is_not_forgotten(restore_handlers):
+    shutdown.stop_on_signals()
+    os.kill(os.getpid(), signal.SIGTERM)  # e.g. while the node was still being constructed
+    executor = ScriptedExecutor([lambda: None])
+    shutdown.spin_until_stopped(executor, 'node', lambda: True)
+    assert executor.finished == [] and shutdown.stop_requested() == 'SIGTERM'
