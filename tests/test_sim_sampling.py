@@ -92,3 +92,23 @@ def test_a_torque_command_before_a_late_tick_does_not_make_it_repeat_a_sample(si
     tick_at(node, clock, 4 * MS + 900_000)
     assert [stamp - START for stamp in stamps] == [1 * MS, 3 * MS, 4 * MS]
     assert node.samples_missed == 1
+
+
+def test_each_instant_publishes_its_encoders_before_its_imu_sample_with_the_same_stamp(sim):
+    """The IMU sample makes kalman_node publish a state: the wheel data of that instant must be there already.
+
+    Otherwise the estimator pairs each IMU sample with the previous instant's wheels, and after a stall
+    of the twin longer than its wheel_timeout it finds them stale and drops the sample.
+    """
+    node, clock, _ = sim
+    published = []
+
+    def record(kind):
+        return lambda message: published.append((kind, message.header.stamp.sec * 10**9 + message.header.stamp.nanosec))
+
+    node.imu_pub.publish, node.joint_pub.publish = record('imu'), record('joints')
+    for k in (1, 2, 3, 200):  # the last after a 197 ms stall
+        tick_at(node, clock, k * MS)
+    assert [kind for kind, _ in published] == ['joints', 'imu'] * 4
+    assert all(published[i][1] == published[i + 1][1] for i in range(0, 8, 2))  # one instant each
+    assert len({stamp for _, stamp in published}) == 4

@@ -229,18 +229,24 @@ class SimNode(Node):
             self.health.record('command', 'fresh' if self.command_received is not None else 'none yet')
 
     def publish_sensors(self):
-        """IMU, encoders and ground truth at ``self.stamp``; the IMU first, it starts the estimator."""
+        """Encoders, IMU and ground truth at ``self.stamp``.
+
+        The encoders go first: the IMU sample is what makes the estimator publish a state, and it
+        then combines it with wheel data of the same instant. The other way round it used the
+        previous sample's, and after a stall of the twin longer than the estimator's
+        ``wheel_timeout`` it found them stale and dropped the first sample.
+        """
         state = self.twin.state
+        angle, wheel_rate = self.encoder.read(state, self.twin.time)
+        self.joint_message.position = [angle, angle]
+        self.joint_message.velocity = [wheel_rate, wheel_rate]
+        self.joint_pub.publish(self.joint_message)
+
         rate, accel = self.imu.read(state, self.twin.accelerations, self.twin.time)
         imu = self.imu_message
         imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = rate.tolist()
         imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = accel.tolist()
         self.imu_pub.publish(imu)
-
-        angle, wheel_rate = self.encoder.read(state, self.twin.time)
-        self.joint_message.position = [angle, angle]
-        self.joint_message.velocity = [wheel_rate, wheel_rate]
-        self.joint_pub.publish(self.joint_message)
 
         if self.truth_pub.get_subscription_count() == 0:
             return
