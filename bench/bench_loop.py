@@ -4,20 +4,24 @@
                                             [--out bench/results/loop.json]
 
 For each sensor rate, in one run, alternating for ``--rounds`` rounds of
-``--duration`` s each (never both at once: they would share the two cores;
-alternating, a disturbance by other work on the machine hits both alike;
-percentiles are pooled over the rounds, and each round's p99 and the load
-before it are kept in the JSON):
+``--duration`` s each (never two graphs at once: they would share the two
+cores; alternating, a disturbance by other work on the machine hits all
+alike; percentiles are pooled over the rounds, and each round's p99, max,
+the load before it and the hypervisor's steal time during it are kept in
+the JSON):
 
-* **relays**: three ``bench/relay_node.py`` processes, a source publishing
-  sensor_msgs/Imu at the rate → relay → relay → back to the source;
+* **relays**: three ``bench/relay_node.py`` processes on ``rclpy.spin``'s
+  default SingleThreadedExecutor, a source publishing sensor_msgs/Imu at the
+  rate → relay → relay → back to the source: the floor the issue asks for;
+* **relays_events**: the same on rclpy's EventsExecutor, the executor the
+  balbot nodes spin on, so the ratio to it is what our own work costs;
 * **balbot**: sim_node → kalman_node → lqr_node → sim_node, each in its own
   process with ``config/balbot.yaml``, the twin released (``hold_time`` −1,
   then ``sim/release`` once the whole chain runs) and balancing; with
   ``--held`` the twin stays held (no dynamics) and the controller still
   answers every sample, for latency alone.
 
-Both use ``qos_profile_sensor_data`` and the nodes' own executors. A probe
+All use ``qos_profile_sensor_data``. A probe
 node in this process subscribes to the first topic (``imu/data_raw`` or
 ``relay/imu``) and the last (``wheel_torque`` or ``relay/end``) and matches
 them by header stamp, which both chains carry. Times come from DDS, not from
@@ -201,6 +205,12 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def steal_seconds():
+    """CPU time the hypervisor gave to other guests so far, all cores [s] (/proc/stat 'steal')."""
+    fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+    return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+
+
 def run_graph(graph, rate, duration, held=False):
     """Start a graph, wait until it runs, record ``duration`` s; returns the round's records."""
     from sensor_msgs.msg import Imu, JointState
@@ -215,17 +225,19 @@ def run_graph(graph, rate, duration, held=False):
             probe.call_trigger('sim/release')
         time.sleep(WARMUP)
         cpu_before = [cpu_seconds(p.process.pid) for p in processes]
+        steal_before = steal_seconds()
         probe.recording.update(first=True, last=True)
         time.sleep(duration)
         probe.recording['first'] = False
         cpu = [cpu_seconds(p.process.pid) - before for p, before in zip(processes, cpu_before, strict=True)]
+        steal = steal_seconds() - steal_before
         time.sleep(DRAIN)
         probe.recording['last'] = False
         return {'first': list(probe.samples['first']), 'last': list(probe.samples['last']),
                 'cpu_share': {p.module if graph == 'balbot' else f'relay_{i}': c / duration
                               for i, (p, c) in enumerate(zip(processes, cpu, strict=True))},
                 'twin': twin_report(probe.diagnostics) if graph == 'balbot' else None,
-                'load_average_before': round(load, 2)}
+                'load_average_before': round(load, 2), 'steal_s': round(steal, 2)}
     finally:
         for process in processes:
             process.stop()
@@ -307,8 +319,9 @@ def summarize(rounds, rate, duration):
         lost_share=round(summary['lost_samples'] / summary['samples'], 5) if summary['samples'] else None,
         cpu_share={name: round(float(np.mean([r['cpu_share'][name] for r in rounds])), 3)
                    for name in rounds[0]['cpu_share']},
-        rounds=[{'load_average_before': r['load_average_before'],
+        rounds=[{'load_average_before': r['load_average_before'], 'steal_s': r['steal_s'],
                  'round_trip_p99_ms': percentiles_ms(a['round_trip'])['p99'],
+                 'round_trip_max_ms': percentiles_ms(a['round_trip'])['max'],
                  'sensor_to_torque_p99_ms': percentiles_ms(a['to_torque'])['p99'], 'lost_samples': a['lost_samples']}
                 for r, a in zip(rounds, analysed, strict=True)],
     )
