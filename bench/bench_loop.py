@@ -51,7 +51,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from machine import machine_description
+from machine import machine_description, sleep_overshoot
 
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS_FILE = ROOT / 'config' / 'balbot.yaml'
@@ -59,6 +59,7 @@ WARMUP = 2.0  # s between the chain running and the measurement
 DRAIN = 0.3  # s the probe keeps listening for last-topic samples after the window
 STARTUP_TIMEOUT = 60.0  # s for discovery and the estimator's gyro calibration
 PROBE_DEPTH = 1000  # the probe's queue: it must not be what drops samples
+STALL_PROBE = 10.0  # s of bare 1 ms sleeps before and after the graphs (machine.sleep_overshoot)
 POLL = 0.02  # s between the probe's takes (20 samples at 1 kHz, well within PROBE_DEPTH)
 
 
@@ -384,6 +385,7 @@ def main(argv=None):
     rclpy.init()
     results = {}
     load_before = os.getloadavg()[0]
+    stalls_before = sleep_overshoot(STALL_PROBE)
     try:
         for rate in args.rates:
             rounds = {graph: [] for graph in args.graphs}
@@ -402,8 +404,9 @@ def main(argv=None):
             results[f'{rate:g}'] = row
     finally:
         rclpy.try_shutdown()
-    document = {'machine': machine_description(), 'load_average_1min': {'before': load_before,
-                                                                          'after': os.getloadavg()[0]},
+    stalls = {'before': stalls_before, 'after': sleep_overshoot(STALL_PROBE)}
+    document = {'machine': machine_description(), 'machine_stalls': stalls,
+                'load_average_1min': {'before': load_before, 'after': os.getloadavg()[0]},
                 'duration_s': args.duration, 'rounds': args.rounds,
                 'twin': 'held' if args.held else 'released, balancing',
                 'results': results}
