@@ -41,8 +41,14 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.05)
 
     def subscribe(self, topic, message_type, qos=None):
-        """Collect ``(receive_time, message)`` for ``topic`` in :attr:`messages`."""
-        from rclpy.qos import qos_profile_sensor_data
+        """Collect ``(receive_time, message)`` for ``topic`` in :attr:`messages`.
+
+        The default is best effort, as the nodes publish, but with a deep queue: a stall of the test
+        process (this shared VM pauses for 100-300 ms at times) must not drop what a node did publish.
+        """
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        deep_best_effort = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 
         self.messages[topic] = []
 
@@ -50,7 +56,7 @@ class Probe:
             with self.lock:
                 self.messages[topic].append((time.monotonic(), message))
 
-        self.node.create_subscription(message_type, topic, collect, qos or qos_profile_sensor_data)
+        self.node.create_subscription(message_type, topic, collect, qos or deep_best_effort)
 
     def received(self, topic):
         with self.lock:
