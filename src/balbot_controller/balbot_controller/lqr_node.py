@@ -38,10 +38,10 @@ from balbot_model import params
 from balbot_model.actuator import stall_limited_torque
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health, to_diagnostic_status
+from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.linearization import linearize
 from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
-WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 # This node's topics go without rclpy's default QoS-event handlers (a warning on an
 # incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
 # apiece per sample. The peer with the incompatible QoS still reports it.
@@ -101,10 +101,10 @@ class LqrNode(Node):
     def on_state(self, message):
         positions = dict(zip(message.name, message.position, strict=False))
         velocities = dict(zip(message.name, message.velocity, strict=False))
-        if not all(joint in positions and joint in velocities for joint in ('wheel', 'pitch')):
+        if not all(joint in positions and joint in velocities for joint in STATE_JOINTS):
             self.health.reject('state_layout')
             return
-        state = [positions['wheel'], positions['pitch'], velocities['wheel'], velocities['pitch']]
+        state = [positions[name] for name in STATE_JOINTS] + [velocities[name] for name in STATE_JOINTS]  # [φ, θ, φ̇, θ̇]
         was_fallen = self.controller.fallen
         output = self.controller.compute(state)
         if output.reason == 'state_not_finite':

@@ -35,9 +35,8 @@ from balbot_driver.serial_link import PORT_ERRORS, SerialLink
 from balbot_driver.timing import Backoff
 from balbot_driver.wheel_odometry import RejectedReadingError, WheelOdometry
 from balbot_model.health import Health
+from balbot_model.interface import WHEEL_JOINTS
 from balbot_model.motor import GearedMotor
-
-JOINT_NAMES = ['left_wheel_joint', 'right_wheel_joint']
 
 
 class EncoderNode(Node):
@@ -157,7 +156,7 @@ class EncoderNode(Node):
     def publish(self, stamp, angles, rates):
         message = JointState()
         message.header.stamp = stamp.to_msg()
-        message.name = JOINT_NAMES
+        message.name = list(WHEEL_JOINTS)
         message.position = [float(value) for value in angles]
         message.velocity = [float(value) for value in rates]
         self.publisher.publish(message)

@@ -43,8 +43,8 @@ from balbot_driver.serial_link import PORT_ERRORS, SerialLink
 from balbot_driver.timing import Backoff, Freshness
 from balbot_driver.wheel_drive import WheelDrive
 from balbot_model.health import WARN, Health
+from balbot_model.interface import WHEEL_JOINTS
 
-WHEELS = ('left_wheel_joint', 'right_wheel_joint')
 QIK_SUPPLY_RANGE = (4.5, 13.5)  # V, the Qik 2s9v1's motor supply range
 ERROR_HOLD = 5.0  # s a reported Qik error keeps the diagnostics at WARN
 BRAKE_REPEAT = 0.05  # s between repeated brake commands while stale: keeps the Qik's watchdog fed
@@ -97,11 +97,11 @@ class QikNode(Node):
             qp.PARAM_SERIAL_TIMEOUT: qp.serial_timeout_value(serial_timeout),
         }
         left_index = 0 if left_motor == 'M0' else 1
-        self.motor_index = {WHEELS[0]: left_index, WHEELS[1]: 1 - left_index}
-        self.signs = {WHEELS[0]: left_sign, WHEELS[1]: right_sign}
-        self.drives = {wheel: WheelDrive(robot.motor, battery_voltage) for wheel in WHEELS}
+        self.motor_index = {WHEEL_JOINTS[0]: left_index, WHEEL_JOINTS[1]: 1 - left_index}
+        self.signs = {WHEEL_JOINTS[0]: left_sign, WHEEL_JOINTS[1]: right_sign}
+        self.drives = {wheel: WheelDrive(robot.motor, battery_voltage) for wheel in WHEEL_JOINTS}
         self.torque = Freshness(cmd_timeout)
-        self.wheel_speeds = {wheel: 0.0 for wheel in WHEELS}
+        self.wheel_speeds = {wheel: 0.0 for wheel in WHEEL_JOINTS}
         self.speed_freshness = Freshness(speed_timeout)
         RuntimeParameters(
             self,
@@ -248,9 +248,9 @@ class QikNode(Node):
             reason = 'out_of_order_stamp' if stamp < self.last_stamp else 'duplicate_stamp'
             raise RejectedTorqueError(reason, brake=False)
         names = list(message.name)
-        if len(message.effort) != len(names) or any(wheel not in names for wheel in WHEELS):
+        if len(message.effort) != len(names) or any(wheel not in names for wheel in WHEEL_JOINTS):
             raise RejectedTorqueError('bad_names', brake=True)
-        efforts = {wheel: float(message.effort[names.index(wheel)]) for wheel in WHEELS}
+        efforts = {wheel: float(message.effort[names.index(wheel)]) for wheel in WHEEL_JOINTS}
         if not all(math.isfinite(effort) for effort in efforts.values()):
             raise RejectedTorqueError('non_finite_effort', brake=True)
         if stamp:
@@ -259,10 +259,10 @@ class QikNode(Node):
 
     def on_joint_states(self, message):
         names = list(message.name)
-        if len(message.velocity) != len(names) or any(wheel not in names for wheel in WHEELS):
+        if len(message.velocity) != len(names) or any(wheel not in names for wheel in WHEEL_JOINTS):
             self.health.reject('joint_states_bad_names')
             return
-        speeds = {wheel: float(message.velocity[names.index(wheel)]) for wheel in WHEELS}
+        speeds = {wheel: float(message.velocity[names.index(wheel)]) for wheel in WHEEL_JOINTS}
         if not all(math.isfinite(speed) for speed in speeds.values()):
             self.health.reject('joint_states_non_finite')
             return

@@ -29,9 +29,9 @@ from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import params
 from balbot_model.health import WARN, Health, to_diagnostic_status
+from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
-WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 UNESTIMATED_VARIANCE = math.pi**2
 # This node's topics go without rclpy's default QoS-event handlers (a warning on an
 # incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
@@ -91,7 +91,7 @@ class KalmanNode(Node):
 
     def prepare_messages(self):
         """The outgoing messages, built once: a sample only fills in what changes."""
-        self.state_message = JointState(name=['wheel', 'pitch'])
+        self.state_message = JointState(name=list(STATE_JOINTS))
         self.imu_message = Imu()
         self.imu_message.orientation_covariance[0] = UNESTIMATED_VARIANCE
         self.imu_message.orientation_covariance[8] = UNESTIMATED_VARIANCE

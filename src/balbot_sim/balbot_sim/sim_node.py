@@ -37,11 +37,11 @@ from std_srvs.srv import Trigger
 from balbot_model import params
 from balbot_model.dynamics import STATE_NAMES
 from balbot_model.health import ERROR, WARN, Health, to_diagnostic_status
+from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 from balbot_sim.sensors import EncoderModel, ImuModel
 from balbot_sim.twin import Push, Twin
 
-WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 HELD = 'held at the initial state'
 MAX_CATCH_UP = 0.1  # s of simulated time per callback before we declare an overrun
 NO_COMMAND = np.zeros(2)
@@ -141,7 +141,7 @@ class SimNode(Node):
             self.imu_message.linear_acceleration_covariance[index] = self.accel_variance
         self.joint_message = JointState(name=list(WHEEL_JOINTS))
         self.joint_message.header.stamp = self.stamp
-        self.truth_message = JointState(name=['wheel', 'pitch'])
+        self.truth_message = JointState(name=list(STATE_JOINTS))
         self.truth_message.header.stamp = self.stamp
 
     def now_ns(self):
