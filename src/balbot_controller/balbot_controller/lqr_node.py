@@ -22,7 +22,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -41,13 +40,6 @@ from balbot_model.health import ERROR, Health, to_diagnostic_status
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.linearization import linearize
 from balbot_model.shutdown import spin_until_stopped, stop_on_signals
-
-# This node's topics go without rclpy's default QoS-event handlers (a warning on an
-# incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
-# apiece per sample. The peer with the incompatible QoS still reports it.
-QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
-QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
-
 
 default_max_torque = stall_limited_torque  # the max_torque default [N·m]
 
@@ -82,12 +74,9 @@ class LqrNode(Node):
         self.torque_message = JointState(name=list(WHEEL_JOINTS))  # built once, filled per output
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
-        self.torque_pub = self.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data,
-                                                event_callbacks=QUIET_PUBLISHER)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10,
-                                                     event_callbacks=QUIET_PUBLISHER)
-        self.create_subscription(JointState, 'state', self.on_state, qos_profile_sensor_data,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.torque_pub = self.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(JointState, 'state', self.on_state, qos_profile_sensor_data)
         self.create_service(SetBool, 'enable', self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         # Restarted by every state, so it only fires when states are late (not 400 times a second at

@@ -15,7 +15,6 @@ import sys
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -33,11 +32,6 @@ from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
 UNESTIMATED_VARIANCE = math.pi**2
-# This node's topics go without rclpy's default QoS-event handlers (a warning on an
-# incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
-# apiece per sample. The peer with the incompatible QoS still reports it.
-QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
-QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 def stamp_seconds(header):
@@ -76,16 +70,11 @@ class KalmanNode(Node):
         self.published = 0
         self.prepare_messages()
 
-        self.state_pub = self.create_publisher(JointState, 'state', qos_profile_sensor_data,
-                                               event_callbacks=QUIET_PUBLISHER)
-        self.imu_pub = self.create_publisher(Imu, 'imu/data', qos_profile_sensor_data,
-                                             event_callbacks=QUIET_PUBLISHER)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10,
-                                                     event_callbacks=QUIET_PUBLISHER)
-        self.create_subscription(Imu, 'imu/data_raw', self.on_imu, qos_profile_sensor_data,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
-        self.create_subscription(JointState, 'joint_states', self.on_joints, qos_profile_sensor_data,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.state_pub = self.create_publisher(JointState, 'state', qos_profile_sensor_data)
+        self.imu_pub = self.create_publisher(Imu, 'imu/data', qos_profile_sensor_data)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(Imu, 'imu/data_raw', self.on_imu, qos_profile_sensor_data)
+        self.create_subscription(JointState, 'joint_states', self.on_joints, qos_profile_sensor_data)
         self.create_service(Trigger, 'reset', self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
 

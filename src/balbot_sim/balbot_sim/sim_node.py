@@ -25,7 +25,6 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -48,11 +47,6 @@ NO_COMMAND = np.zeros(2)
 # An instant this close to a physics step counts as on it: summed steps drift by ~1e-15 s, and
 # after an overrun the twin's steps line up with the sensor instants exactly.
 INSTANT_TOLERANCE = 1e-6  # s
-# This node's topics go without rclpy's default QoS-event handlers (a warning on an
-# incompatible QoS or type): each is a waitable that every executor wait visits, about 6 us
-# apiece per sample. The peer with the incompatible QoS still reports it.
-QUIET_PUBLISHER = PublisherEventCallbacks(use_default_callbacks=False)
-QUIET_SUBSCRIPTION = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 class SimNode(Node):
@@ -86,16 +80,11 @@ class SimNode(Node):
         self.start_run()
         self.prepare_messages()
 
-        self.imu_pub = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data,
-                                             event_callbacks=QUIET_PUBLISHER)
-        self.joint_pub = self.create_publisher(JointState, 'joint_states', qos_profile_sensor_data,
-                                               event_callbacks=QUIET_PUBLISHER)
-        self.truth_pub = self.create_publisher(JointState, 'sim/state', qos_profile_sensor_data,
-                                               event_callbacks=QUIET_PUBLISHER)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10,
-                                                     event_callbacks=QUIET_PUBLISHER)
-        self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data,
-                                 event_callbacks=QUIET_SUBSCRIPTION)
+        self.imu_pub = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
+        self.truth_pub = self.create_publisher(JointState, 'sim/state', qos_profile_sensor_data)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data)
         self.create_service(Trigger, 'sim/reset', self.on_reset)
         self.create_service(Trigger, 'sim/release', self.on_release)
         self.create_service(Trigger, 'sim/push', self.on_push)
