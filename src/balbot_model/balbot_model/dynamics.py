@@ -59,19 +59,14 @@ class WheeledPendulum:
         return matrix
 
     def generalized_forces(self, state, torque, push_force=0.0, push_height=0.0):
-        """Right-hand side of eq. 21 less c and g: eq. 22-24 plus a push [N·m].
+        """Right-hand side of eq. 21 less c and g: eq. 22-24 plus a push, as (φ-row, θ-row) [N·m].
 
+        :param state: state vector(s), shape (..., 4), as an array.
         :param torque: τ0, total motor torque on the wheels [N·m].
         :param push_force: horizontal force on the body, + forward [N] (the
             A.2 disturbance, horizontal component).
         :param push_height: where it acts, above the axle along the body [m].
         """
-        state = np.asarray(state, dtype=float)
-        on_wheel, on_body = self._forces(state, torque, push_force, push_height)
-        return np.stack(np.broadcast_arrays(on_wheel, on_body), axis=-1)
-
-    def _forces(self, state, torque, push_force, push_height):
-        """(φ-row, θ-row) of :meth:`generalized_forces`, unstacked: the twin calls it 4 times per 1 ms step."""
         phi_dot, theta, theta_dot = state[..., PHI_DOT], state[..., THETA], state[..., THETA_DOT]
         hinge = self.body.bearing_damping * (phi_dot - theta_dot)
         floor = self.body.rolling_damping * phi_dot
@@ -82,14 +77,14 @@ class WheeledPendulum:
         return torque - hinge - floor + push_phi, -torque + hinge + push_theta
 
     def accelerations(self, state, torque, push_force=0.0, push_height=0.0):
-        """[φ̈, θ̈] from eq. 21 solved for q̈ [rad/s²]."""
-        state = np.asarray(state, dtype=float)
-        return np.stack(self._accelerations(state, torque, push_force, push_height), axis=-1)
+        """(φ̈, θ̈) from eq. 21 solved for q̈ [rad/s²], arguments as :meth:`generalized_forces`.
 
-    def _accelerations(self, state, torque, push_force, push_height):
-        """(φ̈, θ̈) by Cramer's rule on the 2×2 M(θ) of :meth:`mass_matrix`, without building it."""
+        Cramer's rule on the 2×2 M(θ) of :meth:`mass_matrix`, written out: building the matrix
+        and stacking the rows cost more than the arithmetic for one state (the twin solves
+        this 4000 times a second).
+        """
         theta, theta_dot = state[..., THETA], state[..., THETA_DOT]
-        force_phi, force_theta = self._forces(state, torque, push_force, push_height)
+        force_phi, force_theta = self.generalized_forces(state, torque, push_force, push_height)
         sin_theta = np.sin(theta)
         rhs_phi = force_phi + self.coupling * sin_theta * theta_dot**2
         rhs_theta = force_theta + self.gravity_term * sin_theta
@@ -101,7 +96,7 @@ class WheeledPendulum:
     def derivative(self, state, torque, push_force=0.0, push_height=0.0):
         """ẋ = f(x, τ0) for the state vector documented above."""
         state = np.asarray(state, dtype=float)
-        phi_ddot, theta_ddot = np.broadcast_arrays(*self._accelerations(state, torque, push_force, push_height))
+        phi_ddot, theta_ddot = np.broadcast_arrays(*self.accelerations(state, torque, push_force, push_height))
         derivative = np.empty(phi_ddot.shape + (4,))
         derivative[..., :PHI_DOT] = state[..., PHI_DOT:]
         derivative[..., PHI_DOT] = phi_ddot
