@@ -1,7 +1,12 @@
-"""Test session isolation for DDS, per REFERENCE §3.
+"""Test session isolation for DDS (REFERENCE §3), and the ``graph`` marker.
 
 Each pytest session gets its own ROS_DOMAIN_ID, and discovery stays on
 localhost, so parallel sessions on one machine never see each other's nodes.
+
+Every test that starts nodes as processes or talks DDS (it uses the
+``nodes`` or ``probe`` fixture) is marked ``graph`` here, so no such test can
+miss the marker: ``./balbot test -m "not graph"`` is the fast unit subset,
+which starts no DDS process.
 """
 
 import os
@@ -11,6 +16,18 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('PYTHONUNBUFFERED', '1')
 
 import pytest  # noqa: E402
+
+GRAPH_FIXTURES = {'nodes', 'probe'}
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', 'graph: starts nodes as separate processes over DDS (slow; not the unit subset)')
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if GRAPH_FIXTURES & set(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.graph)
 
 
 @pytest.fixture

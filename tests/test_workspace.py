@@ -1,4 +1,4 @@
-"""The colcon workspace: six ament_python packages that ros2 run can find."""
+"""The colcon workspace: seven ament_python packages that ros2 run can find."""
 
 import os
 import subprocess
@@ -9,10 +9,11 @@ import pytest
 from catkin_pkg.package import parse_package
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ['balbot_analysis', 'balbot_controller', 'balbot_driver', 'balbot_estimator', 'balbot_model', 'balbot_sim']
+PACKAGES = ['balbot_analysis', 'balbot_controller', 'balbot_driver', 'balbot_estimator', 'balbot_model', 'balbot_node',
+            'balbot_sim']
 
 
-def test_colcon_sees_six_ament_python_packages():
+def test_colcon_sees_seven_ament_python_packages():
     listing = subprocess.run(['colcon', 'list'], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     found = {line.split()[0]: line.split()[-1] for line in listing.splitlines()}
     assert found == {name: '(ros.ament_python)' for name in PACKAGES}

@@ -5,20 +5,15 @@ parameter helper, a runtime-change validator, a 1 Hz diagnostics publisher
 and the drivers' common ``main`` body.
 """
 
-import sys
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from balbot_model import params
 from balbot_model.health import ERROR, to_diagnostic_status
-from balbot_model.shutdown import spin_until_stopped, stop_on_signals
+from balbot_node.runtime import run_node
 
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -36,28 +31,9 @@ def report_fault(node, message):
 
 
 def run_driver(node_class, name, release, args=None):
-    """A driver's main(): spin until Ctrl-C or SIGTERM, then ``release(node)`` the device.
-
-    A signal ends the spin between callbacks (:mod:`balbot_model.shutdown`), so the
-    device is released (motors coasted, ports closed) with the context alive
-    and no traceback; a bad parameter exits with status 1 and one line.
-    """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop_on_signals()
-    node = None
-    try:
-        node = node_class()
-        spin_until_stopped(EventsExecutor(), node, rclpy.ok)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ConfigurationError as error:
-        rclpy.logging.get_logger(name).fatal(f'bad parameter: {error}')
-        sys.exit(1)
-    finally:
-        if node is not None:
-            release(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """A driver's main(): :func:`balbot_node.runtime.run_node` with ``release(node)`` (motors coasted,
+    ports closed) after the spin; a bad parameter exits with status 1 and one line."""
+    run_node(name, node_class, args, release)
 
 
 def declare(node, name, default, description, read_only=True):

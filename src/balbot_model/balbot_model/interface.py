@@ -1,11 +1,55 @@
-"""Names the nodes agree on over DDS (README "Interfaces"); plain strings, no rclpy.
+"""The names the nodes agree on over DDS (README "Interfaces"); plain strings, no rclpy.
 
 ``joint_states`` and ``wheel_torque`` are sensor_msgs/JointState with one
 entry per wheel, :data:`WHEEL_JOINTS`, matched by name (the order in a
 message is free). ``state`` and ``sim/state`` are JointState too, with the
 two generalized coordinates :data:`STATE_JOINTS`: position [φ, θ] [rad],
 velocity [φ̇, θ̇] [rad/s] (:mod:`balbot_model.dynamics` for the signs).
+
+Diagnostics: every node publishes one DiagnosticStatus on ``diagnostics``
+whose ``hardware_id`` is one of the ``HARDWARE_*`` ids below; the keys that
+another program reads back (the readiness contract,
+:mod:`balbot_node.readiness`) are named here as ``KEY_*``.
 """
+
+__all__ = [
+    'WHEEL_JOINTS', 'STATE_JOINTS',
+    'TOPIC_IMU_RAW', 'TOPIC_JOINT_STATES', 'TOPIC_STATE', 'TOPIC_IMU_FILTERED', 'TOPIC_WHEEL_TORQUE',
+    'TOPIC_SIM_STATE', 'TOPIC_DIAGNOSTICS',
+    'SERVICE_ENABLE', 'SERVICE_ESTIMATOR_RESET', 'SERVICE_SIM_RESET', 'SERVICE_SIM_RELEASE', 'SERVICE_SIM_PUSH',
+    'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER',
+    'KEY_CALIBRATING', 'KEY_ARMED', 'KEY_FALLEN', 'KEY_HELD', 'KEY_ANSWERED_COMMANDS', 'KEY_REALTIME',
+    'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES',
+]
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 STATE_JOINTS = ('wheel', 'pitch')
+
+TOPIC_IMU_RAW = 'imu/data_raw'
+TOPIC_JOINT_STATES = 'joint_states'
+TOPIC_STATE = 'state'
+TOPIC_IMU_FILTERED = 'imu/data'
+TOPIC_WHEEL_TORQUE = 'wheel_torque'
+TOPIC_SIM_STATE = 'sim/state'
+TOPIC_DIAGNOSTICS = 'diagnostics'
+
+SERVICE_ENABLE = 'enable'  # std_srvs/SetBool, lqr_node
+SERVICE_ESTIMATOR_RESET = 'reset'  # std_srvs/Trigger, kalman_node
+SERVICE_SIM_RESET = 'sim/reset'  # std_srvs/Trigger, sim_node
+SERVICE_SIM_RELEASE = 'sim/release'
+SERVICE_SIM_PUSH = 'sim/push'
+
+HARDWARE_SIM = 'balbot_sim'
+HARDWARE_ESTIMATOR = 'balbot_estimator'
+HARDWARE_CONTROLLER = 'balbot_controller'
+
+KEY_CALIBRATING = 'calibrating'  # estimator: True while it averages the gyro offset
+KEY_ARMED = 'armed'  # controller
+KEY_FALLEN = 'fallen'  # controller (latched) and twin (on the ground)
+KEY_HELD = 'held'  # twin: held by the "hand" until sim/release
+KEY_ANSWERED_COMMANDS = 'commands_answering_samples'  # twin: commands stamped with one of its own samples
+KEY_REALTIME = 'realtime'  # loop nodes: the scheduling they got
+KEY_LATENCY_P50 = 'latency_p50'  # controller: sensor stamp → torque since start [s]
+KEY_LATENCY_P99 = 'latency_p99'
+KEY_LATENCY_MAX = 'latency_max'
+KEY_LATENCY_SAMPLES = 'latency_samples'

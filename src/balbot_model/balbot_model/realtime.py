@@ -1,0 +1,94 @@
+"""Real-time scheduling for the loop's processes (drivers or twin, estimator, controller).
+
+On a loaded machine the scheduler shares the cores fairly, so a CPU-bound
+neighbour delays the sensor → estimator → controller chain by whole
+milliseconds; the balancing loop then loses samples in bursts. The ROS 2
+real-time guidance ("Understanding real-time programming", ros2_control's
+``lock_memory``/``thread_priority``) is to run the control path under
+``SCHED_FIFO`` and to lock its memory so that no page fault stalls it:
+
+- :func:`request_realtime` puts **every thread** of the calling process
+  under ``SCHED_FIFO`` at ``priority`` (threads started later inherit it; the
+  DDS threads that deliver samples exist already when a node can read its
+  parameters, so they are switched too), and with ``lock_memory``
+  ``mlockall(MCL_CURRENT | MCL_FUTURE)``;
+- it never raises: without the privilege (an ordinary user with no
+  ``rtprio`` limit) the node runs on as before and reports why.
+
+Granting it on the robot: either run the nodes as a user with
+``@realtime - rtprio 98`` and ``@realtime - memlock unlimited`` in
+``/etc/security/limits.d/`` (and that user in group ``realtime``), or start
+them from a systemd unit with ``LimitRTPRIO=98`` and ``LimitMEMLOCK=infinity``
+(README, "Real-time scheduling"). No rclpy here.
+"""
+
+import ctypes
+import ctypes.util
+import os
+from dataclasses import dataclass
+
+__all__ = ['RealtimeResult', 'request_realtime']
+
+MCL_CURRENT, MCL_FUTURE = 1, 2
+
+
+@dataclass(frozen=True)
+class RealtimeResult:
+    """What the process got. :param scheduling: e.g. ``'SCHED_FIFO 50'`` or ``'SCHED_OTHER'``.
+    :param memory_locked: mlockall succeeded. :param detail: why something was refused, else ''."""
+
+    scheduling: str
+    memory_locked: bool
+    detail: str
+
+    @property
+    def granted(self):
+        return self.scheduling.startswith('SCHED_FIFO')
+
+
+def request_realtime(priority, lock_memory=True):
+    """Ask for ``SCHED_FIFO`` at ``priority`` (1-99; 0 asks for nothing) for all threads.
+
+    :returns: :class:`RealtimeResult`; nothing is raised when the OS refuses.
+    """
+    if priority <= 0:
+        return RealtimeResult('SCHED_OTHER', False, 'not requested (realtime_priority 0)')
+    problems = []
+    scheduling = 'SCHED_OTHER'
+    try:
+        param = os.sched_param(priority)
+        for thread in _threads():
+            try:
+                os.sched_setscheduler(thread, os.SCHED_FIFO, param)
+            except ProcessLookupError:
+                continue  # the thread ended meanwhile
+        scheduling = f'SCHED_FIFO {priority}'
+    except (OSError, AttributeError) as error:
+        problems.append(f'SCHED_FIFO {priority} refused ({_reason(error)})')
+    locked = False
+    if lock_memory:
+        locked, why = _lock_memory()
+        if not locked:
+            problems.append(f'mlockall refused ({why})')
+    return RealtimeResult(scheduling, locked, '; '.join(problems))
+
+
+def _threads():
+    try:
+        return [int(name) for name in os.listdir('/proc/self/task')]
+    except OSError:
+        return [0]
+
+
+def _lock_memory():
+    name = ctypes.util.find_library('c')
+    if name is None:
+        return False, 'no C library'
+    libc = ctypes.CDLL(name, use_errno=True)
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
+        return True, ''
+    return False, os.strerror(ctypes.get_errno())
+
+
+def _reason(error):
+    return getattr(error, 'strerror', None) or str(error)

@@ -1,0 +1,126 @@
+"""A program's handle on the running graph: service calls, parameters and waits.
+
+The twin demo, the operator command (``./balbot op``), the benchmark and the
+integration tests all talk to the nodes the same way: one rclpy node of
+their own, spun in a background thread, so that a call or a wait in the main
+thread never has to interleave spinning. :func:`wait_until` is the one way to
+wait on a condition: it polls, never sleeps a fixed time, and its timeout
+says what was missing.
+"""
+
+import os
+import threading
+import time
+
+from balbot_node.errors import GraphError
+
+__all__ = ['GraphClient', 'wait_until']
+
+
+def wait_until(condition, timeout, what):
+    """Poll ``condition()`` until it is true; raise TimeoutError after ``timeout`` [s].
+
+    :param what: what was awaited, for the error; a callable is asked at the timeout (so the
+        message can say which part is still missing).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        if condition():
+            return
+        if time.monotonic() > deadline:
+            raise TimeoutError(f'{what() if callable(what) else what} (waited {timeout:g} s)')
+        time.sleep(0.02)
+
+
+class GraphClient:
+    """An rclpy node spun on a background thread.
+
+    :param name: node name; the process id is appended so that two clients never clash.
+    """
+
+    def __init__(self, name):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.rclpy = rclpy
+        if not rclpy.ok():
+            rclpy.init()
+        self.node = rclpy.create_node(f'{name}_{os.getpid()}')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, name=f'{name}_spin', daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self._running and self.rclpy.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def call(self, service_type, name, request, timeout=10.0):
+        """Call service ``name``; returns the response.
+
+        :raises GraphError: no such service within ``timeout`` [s], or no answer within it.
+        """
+        client = self.node.create_client(service_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise GraphError(f'service {self.resolve(name)} is not available (is its node running?)')
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise GraphError(f'service {self.resolve(name)} did not answer within {timeout:g} s')
+                time.sleep(0.005)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def trigger(self, name, timeout=10.0):
+        """Call a std_srvs/Trigger service; returns the response."""
+        from std_srvs.srv import Trigger
+
+        return self.call(Trigger, name, Trigger.Request(), timeout)
+
+    def set_bool(self, name, value, timeout=10.0):
+        """Call a std_srvs/SetBool service; returns the response."""
+        from std_srvs.srv import SetBool
+
+        return self.call(SetBool, name, SetBool.Request(data=value), timeout)
+
+    def describe_parameters(self, node_name, names, timeout=10.0):
+        """rcl_interfaces/ParameterDescriptor of each of ``names`` on node ``node_name``."""
+        from rcl_interfaces.srv import DescribeParameters
+
+        request = DescribeParameters.Request(names=list(names))
+        return list(self.call(DescribeParameters, f'{node_name}/describe_parameters', request, timeout).descriptors)
+
+    def get_parameters(self, node_name, names, timeout=10.0):
+        """{name: Python value} of ``names`` on ``node_name``; an undeclared one is None."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        response = self.call(GetParameters, f'{node_name}/get_parameters', GetParameters.Request(names=list(names)),
+                             timeout)
+        return {name: parameter_value_to_python(value) for name, value in zip(names, response.values, strict=True)}
+
+    def set_parameters(self, node_name, values, timeout=10.0):
+        """Set {name: value} on ``node_name``; returns [(name, successful, reason)]."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        parameters = [Parameter(name, value=value).to_parameter_msg() for name, value in values.items()]
+        response = self.call(SetParameters, f'{node_name}/set_parameters', SetParameters.Request(parameters=parameters),
+                             timeout)
+        return [(name, result.successful, result.reason) for name, result in zip(values, response.results, strict=True)]
+
+    def node_names(self):
+        """Names of the nodes discovered so far."""
+        return self.node.get_node_names()
+
+    def resolve(self, name):
+        return name if name.startswith('/') else self.node.get_namespace().rstrip('/') + '/' + name
+
+    def close(self):
+        self._running = False
+        self._thread.join(timeout=2.0)
+        self.node.destroy_node()

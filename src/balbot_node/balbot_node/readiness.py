@@ -1,0 +1,169 @@
+"""The readiness contract: "the controller is in the loop", decided in one place.
+
+Releasing the twin (or letting go of the robot) before the controller acts
+on it drops it. Counting torque messages is not enough: lqr_node's
+degraded mode sends torques of its own while no state arrives, and a twin
+that hears those reports fresh commands. So the loop is ready only when all
+of these hold:
+
+1. **estimator**: kalman_node is past its gyro calibration (diagnostics
+   ``calibrating`` false) and publishes ``state``;
+2. **controller**: lqr_node is armed and has answered ``answers`` states with
+   torques that carry those states' stamps (degraded-mode outputs carry the
+   controller's own clock and never count);
+3. **twin** (when there is one): sim_node reports ``answers`` applied
+   commands that carry the stamp of one of its own samples.
+
+:class:`LoopReadiness` is the decision, on plain values; :class:`ReadinessMonitor`
+feeds it from the graph. While not ready, :meth:`LoopReadiness.missing` names
+the first missing link and the node responsible.
+"""
+
+import threading
+from collections import deque
+
+from balbot_model import interface
+from balbot_node.client import wait_until
+from balbot_node.errors import NotReadyError
+
+__all__ = ['LoopReadiness', 'ReadinessMonitor']
+
+REMEMBERED_STATES = 2000  # state stamps kept to match torques against (10 s at 200 Hz)
+
+
+def _flag(values, key):
+    return values.get(key) == 'True'
+
+
+class LoopReadiness:
+    """Counts what proves the loop closed.
+
+    :param answers: how many answered states (and twin-applied commands) prove it [-].
+    :param estimator: require kalman_node's calibration to be over (False when the controller is fed
+        the ground truth ``sim/state`` directly).
+    :param twin: require sim_node to have applied the answers.
+    """
+
+    def __init__(self, answers=50, estimator=True, twin=True):
+        self.needed = answers
+        self.estimator, self.twin = estimator, twin
+        self.states = 0
+        self.answered = 0
+        self._stamps = deque()
+        self._known = set()
+        self._status = {}  # hardware id -> (node name, {key: value})
+        self._lock = threading.Lock()
+
+    def on_state(self, stamp_ns):
+        with self._lock:
+            self.states += 1
+            self._stamps.append(stamp_ns)
+            self._known.add(stamp_ns)
+            if len(self._stamps) > REMEMBERED_STATES:
+                self._known.discard(self._stamps.popleft())
+
+    def on_torque(self, stamp_ns):
+        with self._lock:
+            if stamp_ns in self._known:
+                self.answered += 1
+
+    def on_status(self, hardware_id, name, values):
+        """One DiagnosticStatus: its hardware id, name and {key: value}."""
+        with self._lock:
+            self._status[hardware_id] = (name.split(':')[0], dict(values))
+
+    def _node(self, hardware_id, default):
+        return self._status.get(hardware_id, (default, {}))
+
+    def missing(self):
+        """None when the controller is in the loop, else what is missing, naming the node."""
+        with self._lock:
+            estimator, estimator_values = self._node(interface.HARDWARE_ESTIMATOR, 'kalman_node')
+            controller, controller_values = self._node(interface.HARDWARE_CONTROLLER, 'lqr_node')
+            twin, twin_values = self._node(interface.HARDWARE_SIM, 'sim_node')
+            if self.estimator:
+                if interface.HARDWARE_ESTIMATOR not in self._status:
+                    return f'no diagnostics from {estimator}: not running, or not discovered yet'
+                if _flag(estimator_values, interface.KEY_CALIBRATING):
+                    return f'{estimator} is calibrating the gyro (the robot must be held still)'
+            if self.states == 0:
+                return f'no state from {estimator if self.estimator else twin}'
+            if self.answered < self.needed:
+                return (f'{controller} answered {self.answered} of {self.states} states (needs {self.needed}): '
+                        'not running, or not matched to state/wheel_torque yet')
+            if interface.HARDWARE_CONTROLLER not in self._status:
+                return f'no diagnostics from {controller} yet'
+            if _flag(controller_values, interface.KEY_FALLEN):
+                return f'{controller} has latched a fall: call enable'
+            if not _flag(controller_values, interface.KEY_ARMED):
+                return f'{controller} is disarmed: call enable'
+            if self.twin:
+                applied = int(twin_values.get(interface.KEY_ANSWERED_COMMANDS, 0))
+                if applied < self.needed:
+                    return (f'{twin} applied {applied} commands answering its samples (needs {self.needed}): '
+                            f'wheel_torque from {controller} is not reaching it')
+            return None
+
+
+class ReadinessMonitor:
+    """Feeds a :class:`LoopReadiness` from the graph through a :class:`~balbot_node.client.GraphClient`.
+
+    :param client: the GraphClient whose node subscribes.
+    :param state_topic: the controller's input (``state``, or ``sim/state`` when it is remapped).
+    :param readiness: the contract to feed (default: every link, 50 answers).
+    """
+
+    def __init__(self, client, state_topic=interface.TOPIC_STATE, readiness=None):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+
+        self.client = client
+        self.readiness = readiness or LoopReadiness()
+        deep_best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        node = client.node
+        self.subscriptions = [
+            node.create_subscription(JointState, state_topic, self._on_state, deep_best_effort),
+            node.create_subscription(JointState, interface.TOPIC_WHEEL_TORQUE, self._on_torque, deep_best_effort),
+            node.create_subscription(DiagnosticArray, interface.TOPIC_DIAGNOSTICS, self._on_diagnostics, 50),
+        ]
+
+    def _on_state(self, message):
+        self.readiness.on_state(_stamp_ns(message))
+
+    def _on_torque(self, message):
+        self.readiness.on_torque(_stamp_ns(message))
+
+    def _on_diagnostics(self, message):
+        for status in message.status:
+            self.readiness.on_status(status.hardware_id, status.name, ((v.key, v.value) for v in status.values))
+
+    def wait(self, timeout, processes=()):
+        """Until the loop is ready; :class:`NotReadyError` naming the missing link otherwise.
+
+        :param processes: objects with ``alive()`` and ``log_path`` (NodeProcess): one that dies ends
+            the wait at once.
+        """
+        dead = []
+
+        def ready_or_dead():
+            dead[:] = [p for p in processes if not p.alive()]
+            return bool(dead) or self.readiness.missing() is None
+
+        try:
+            wait_until(ready_or_dead, timeout, lambda: f'the loop is not closed: {self.readiness.missing()}')
+        except TimeoutError as error:
+            raise NotReadyError(f'{error}; node logs: ' + ', '.join(str(p.log_path) for p in processes)) from None
+        if dead:
+            raise NotReadyError('node exited before the loop closed: '
+                                + ', '.join(f'{p.log_path} (exit {p.process.returncode})' for p in dead))
+
+    def close(self):
+        """Stop listening: the subscriptions cost CPU once the loop is known to run."""
+        for subscription in self.subscriptions:
+            self.client.node.destroy_subscription(subscription)
+        self.subscriptions = []
+
+
+def _stamp_ns(message):
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec

@@ -1,0 +1,30 @@
+"""A loop node's request for real-time scheduling, declared and reported the same way in every node.
+
+The OS side is :mod:`balbot_model.realtime`. Two read-only parameters:
+
+- ``realtime_priority`` (int, 0-99; 0 = off): SCHED_FIFO priority for all the node's threads;
+- ``lock_memory`` (bool): also ``mlockall`` the process (only when a priority is requested).
+
+What the node got goes into its diagnostics under ``realtime``; a refusal is
+logged once as a warning and the node runs on at normal priority.
+"""
+
+from balbot_model.interface import KEY_REALTIME
+from balbot_model.realtime import request_realtime
+from balbot_node.parameters import declare_parameter
+
+__all__ = ['declare_realtime']
+
+
+def declare_realtime(node, health):
+    """Declare the two parameters, request what they ask for, record the result in ``health``."""
+    priority = declare_parameter(node, 'realtime_priority', 0,
+                                 'SCHED_FIFO priority of all threads, 1-99; 0 keeps normal scheduling', low=0, high=99)
+    lock_memory = declare_parameter(node, 'lock_memory', True,
+                                    'mlockall the process when a realtime_priority is requested')
+    result = request_realtime(priority, lock_memory)
+    health.record(KEY_REALTIME, result.scheduling + (', memory locked' if result.memory_locked else ''))
+    if priority > 0 and result.detail:
+        node.get_logger().warning(f'real-time scheduling: {result.detail}; running on without it '
+                                  '(README, "Real-time scheduling")')
+    return result
