@@ -7,12 +7,22 @@
     # simulink_a2) or a path to a parameter YAML (e.g. one from calibrate).
     parameter_set: mr_struggles_v1_1
 
+# The loop's nodes (twin or drivers, estimator, controller) run under
+# SCHED_FIFO with their memory locked, so that other work on the machine
+# cannot delay the loop (README "Real-time scheduling"). Without the
+# privilege a node runs on at normal priority and says so in its
+# diagnostics (key "realtime").
+/**/sim_node:
+  ros__parameters:
+    realtime_priority: 50
+
 # Tuned for the motors the robot has (see README, "Why the real robot balanced
 # only within ±2°"). The paper's Q = I4, R = 1 asks for ~100x the torque two
 # A-Max 16 give at 6 V and chatters between the limits; these weights keep
 # the loop linear for small tilts.
 /**/lqr_node:
   ros__parameters:
+    realtime_priority: 50
     state_weights: [0.000001, 0.001, 0.00001, 0.00001]   # [phi, theta, phi_dot, theta_dot]
     input_weight: 1.0
 
@@ -22,6 +32,7 @@
 # R x100, Q_angle /100. Values in rad^2 and (rad/s)^2.
 /**/kalman_node:
   ros__parameters:
+    realtime_priority: 50
     angle_process_variance: 1.0662e-07    # 0.00035 deg^2 per 5 ms
     bias_process_variance: 2.1324e-07     # 0.0007 (deg/s)^2 per 5 ms (eq. 45)
     angle_measurement_variance: 1.04179e-02  # 34.2 deg^2
@@ -30,6 +41,7 @@
 # what depends on the wiring is here; see README "On the robot: drivers".
 /**/imu_node:
   ros__parameters:
+    realtime_priority: 50
     bus: 1                  # /dev/i2c-1, the Raspberry Pi's GPIO 2/3 header bus
     address: 104            # 0x68 with AD0 low (105 = 0x69 with AD0 high)
     gyro_range: 250         # deg/s: 131 LSB/(deg/s), as in the paper (§2.2.3)
@@ -39,6 +51,7 @@
     calibration_samples: 0  # kalman_node averages the gyro offset at start-up
 /**/encoder_node:
   ros__parameters:
+    realtime_priority: 50
     port: /dev/ttyACM0      # Arduino with ROSArduinoBridge firmware (or a udev name, e.g. /dev/balbot_encoders)
     baud: 57600
     rate: 100.0             # Hz
@@ -47,6 +60,7 @@
     startup_delay: 2.0      # s: an Arduino resets when its port opens
 /**/qik_node:
   ros__parameters:
+    realtime_priority: 50
     port: /dev/serial0      # Raspberry Pi UART on GPIO 14/15 (or /dev/ttyAMA0)
     baud: 38400
     protocol: compact

@@ -2,86 +2,110 @@
 
 The torque is computed in the ``state`` callback, u = −Kx saturated at
 ``max_torque``, split evenly over both wheels and stamped with the state's
-stamp, so sensor-to-torque latency can be measured downstream. K is designed
-at start-up from the parameter set's model and the weights; setting
-``state_weights`` or ``input_weight`` at run time redesigns it (this replaces
-the paper's LCD-and-buttons tuning), and invalid weights are refused with
-the reason.
+stamp, so sensor-to-torque latency can be measured downstream (and is
+measured here: ``latency_p50/p99/max`` in diagnostics, since start,
+:mod:`balbot_controller.latency`). K is designed at start-up from the
+parameter set's model and the weights; setting ``state_weights`` or
+``input_weight`` at run time redesigns it (this replaces the paper's
+LCD-and-buttons tuning), and invalid weights are refused with the reason.
 
-Safety: the controller starts disarmed unless ``autostart`` is true; the
-``enable`` service (std_srvs/SetBool) arms and disarms it. |θ| > ``fall_angle``
-disarms it and latches until re-enabled. A watchdog sends zero torque when
-``state`` is older than ``state_timeout``, and zero torque is sent on
-shutdown.
+Safety:
+
+- the controller starts disarmed unless ``autostart`` is true; the
+  ``enable`` service (std_srvs/SetBool) arms and disarms it, and arming
+  clears a fall latch;
+- |θ| > ``fall_angle`` disarms it and latches until re-enabled;
+- a gap in ``state`` is bridged (:mod:`balbot_controller.watchdog`): the
+  last torque is held for ``state_timeout``, ramped to zero over
+  ``ramp_time``, then zero; while the gap lasts, the torque is re-sent every
+  control period, stamped with this node's clock (so it never counts as an
+  answer to a state), and diagnostics hold an ERROR "no state for X s"
+  once the bridge has run out;
+- zero torque on disarm and on shutdown.
+
+``max_torque`` and ``fall_angle`` can be changed at run time within their
+ranges (at most the drive's stall torque, at most 90°); the rest is read at
+start-up only.
 """
 
 import math
-import sys
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
-from balbot_controller.balance_controller import BalanceController
+from balbot_controller.balance_controller import DEFAULT_FALL_ANGLE, BalanceController
+from balbot_controller.latency import LatencyHistogram
 from balbot_controller.lqr_design import WeightError, design_lqr
-from balbot_controller.watchdog import Watchdog
-from balbot_model import params
+from balbot_controller.watchdog import GapBridge
+from balbot_model import interface, params
 from balbot_model.actuator import stall_limited_torque
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health, to_diagnostic_status
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.linearization import linearize
-from balbot_model.shutdown import spin_until_stopped, stop_on_signals
+from balbot_node.parameters import declare_parameter
+from balbot_node.runtime import run_node
+from balbot_node.scheduling import declare_realtime
 
-default_max_torque = stall_limited_torque  # the max_torque default [N·m]
+default_max_torque = stall_limited_torque  # the max_torque default and upper bound [N·m]
+LATE_FACTOR = 1.5  # a state later than this many periods starts the bridge's outputs
 
 
 class LqrNode(Node):
     def __init__(self):
         super().__init__('lqr_node')
-        robot = params.load(self.declare_parameter('parameter_set', 'mr_struggles_v1_1').value)
+
+        def declare(name, default, description, unit='', low=None, high=None, read_only=True):
+            return declare_parameter(self, name, default, description, unit, low, high, read_only)
+
+        robot = params.load(declare('parameter_set', 'mr_struggles_v1_1',
+                                    'shipped parameter set name or path to a parameter YAML'))
         self.model = linearize(WheeledPendulum(robot.body))
-        weights = self.declare_parameter('state_weights', list(robot.controller.state_weights)).value
-        input_weight = self.declare_parameter('input_weight', robot.controller.input_weight).value
-        max_torque = self.declare_parameter('max_torque', default_max_torque(robot)).value
-        fall_angle = self.declare_parameter('fall_angle', math.radians(45.0)).value
-        period = robot.controller.control_period
-        timeout = self.declare_parameter('state_timeout', 2.0 * period).value
-        autostart = self.declare_parameter('autostart', False).value
-        for name, value in (('max_torque', max_torque), ('fall_angle', fall_angle), ('state_timeout', timeout)):
-            if not value > 0.0:
-                raise ValueError(f'{name} must be > 0, got {value}')
+        stall = default_max_torque(robot)
+        weights = declare('state_weights', list(robot.controller.state_weights),
+                          'LQR Q diagonal for [phi, theta, phi_dot, theta_dot]; setting it redesigns K',
+                          read_only=False)
+        input_weight = declare('input_weight', robot.controller.input_weight,
+                               'LQR R; setting it redesigns K', low=1e-12, high=1e12, read_only=False)
+        max_torque = declare('max_torque', stall, 'saturation of the total wheel torque', 'N*m', 1e-6, stall,
+                             read_only=False)
+        fall_angle = declare('fall_angle', DEFAULT_FALL_ANGLE, '|theta| beyond which the robot has fallen',
+                             'rad', 0.01, math.pi / 2, read_only=False)
+        self.period = robot.controller.control_period
+        hold = declare('state_timeout', 4 * self.period, 'the last torque is held this long without a state',
+                       's', self.period, 1.0)
+        ramp = declare('ramp_time', 6 * self.period, 'then ramped to zero over this', 's', 0.0, 1.0)
+        autostart = declare('autostart', False, 'arm at start-up instead of waiting for enable')
         design = design_lqr(self.model, weights, input_weight)
         self.weights = (list(weights), input_weight)
         self.controller = BalanceController(design.gain, max_torque, fall_angle)
         if autostart:
             self.controller.arm()
-        self.watchdog = Watchdog(timeout)
-        self.period = period
+        self.bridge = GapBridge(hold, ramp)
         self.health = Health()
-        self.latencies = []
+        declare_realtime(self, self.health)
+        self.latency = LatencyHistogram()
         self.outputs = 0
         self.saturated = 0
-        self.zero_sent_at = None
+        self.state_gaps = 0
+        self.bridged_outputs = 0
+        self.last_gap_output = None  # clock of the last bridge output in the current gap [s]
         self.torque_message = JointState(name=list(WHEEL_JOINTS))  # built once, filled per output
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
-        self.torque_pub = self.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(JointState, 'state', self.on_state, qos_profile_sensor_data)
-        self.create_service(SetBool, 'enable', self.on_enable)
+        self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, qos_profile_sensor_data)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, interface.TOPIC_DIAGNOSTICS, 10)
+        self.create_subscription(JointState, interface.TOPIC_STATE, self.on_state, qos_profile_sensor_data)
+        self.create_service(SetBool, interface.SERVICE_ENABLE, self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         # Restarted by every state, so it only fires when states are late (not 400 times a second at
-        # 1 kHz); the first check after the timeout still comes within period / 2 of it.
-        self.watchdog_timer = self.create_timer(period / 2.0, self.on_watchdog)
+        # 1 kHz); during a gap it fires every period / 2.
+        self.watchdog_timer = self.create_timer(self.period / 2.0, self.on_watchdog)
         self.create_timer(1.0, self.publish_diagnostics)
 
     def now(self):
@@ -98,13 +122,15 @@ class LqrNode(Node):
         output = self.controller.compute(state)
         if output.reason == 'state_not_finite':
             self.health.reject('state_not_finite')
+            return  # not an answer: the bridge goes on from the last good state
         if self.controller.fallen and not was_fallen:
             self.get_logger().error(f'fall detected at theta = {state[1]:.3f} rad: disarmed until re-enabled')
-        self.watchdog.feed(self.now())
+        now = self.now()
+        self.bridge.feed(now, output.torque)
+        self.last_gap_output = None
         self.watchdog_timer.reset()
         self.publish_torque(output.torque, message.header.stamp)
-        stamp = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-        self.latencies.append(self.now() - stamp)
+        self.latency.add(now - (message.header.stamp.sec + message.header.stamp.nanosec * 1e-9))
         self.outputs += 1
         self.saturated += output.saturated
 
@@ -115,18 +141,21 @@ class LqrNode(Node):
         self.torque_pub.publish(message)
 
     def publish_zero(self):
+        self.bridge.cut()
         self.publish_torque(0.0, self.get_clock().now().to_msg())
 
     def on_watchdog(self):
+        """Bridge a gap in ``state``: re-send the held, ramped or zero torque once per period."""
         now = self.now()
-        if not self.watchdog.expired(now):
-            self.zero_sent_at = None
+        if self.bridge.last_fed is not None and self.bridge.age(now) <= LATE_FACTOR * self.period:
             return
-        if self.zero_sent_at is None or now - self.zero_sent_at >= self.period:
-            if self.zero_sent_at is None and self.watchdog.last_fed is not None:
-                self.health.reject('state_stale')
-            self.publish_zero()
-            self.zero_sent_at = now
+        if self.last_gap_output is not None and now - self.last_gap_output < self.period:
+            return
+        if self.last_gap_output is None and self.bridge.last_fed is not None:
+            self.state_gaps += 1
+        self.last_gap_output = now
+        self.bridged_outputs += 1
+        self.publish_torque(self.bridge.torque(now), self.get_clock().now().to_msg())
 
     def on_enable(self, request, response):
         if request.data:
@@ -140,6 +169,7 @@ class LqrNode(Node):
         return response
 
     def on_set_parameters(self, parameters):
+        """Redesign K for new weights; apply new limits. Ranges and read-only are rclpy's checks."""
         weights, input_weight = self.weights
         changed = False
         for parameter in parameters:
@@ -147,10 +177,6 @@ class LqrNode(Node):
                 weights, changed = list(parameter.value), True
             elif parameter.name == 'input_weight':
                 input_weight, changed = parameter.value, True
-            elif parameter.name in ('max_torque', 'fall_angle') and not parameter.value > 0.0:
-                return SetParametersResult(successful=False, reason=f'{parameter.name} must be > 0')
-            elif parameter.name in ('parameter_set', 'state_timeout', 'autostart'):
-                return SetParametersResult(successful=False, reason=f'{parameter.name} is read at start-up only')
         if changed:
             try:
                 design = design_lqr(self.model, weights, input_weight)
@@ -167,40 +193,40 @@ class LqrNode(Node):
         return SetParametersResult(successful=True)
 
     def publish_diagnostics(self):
+        now = self.now()
         if self.controller.fallen:
             self.health.set_fault('fallen: disarmed until enable', ERROR)
+        elif self.bridge.last_fed is not None and self.bridge.gone(now):
+            self.health.set_fault(f'no state for {self.bridge.age(now):.1f} s: zero torque', ERROR)
         elif self.health.fault is not None:
             self.health.clear_fault()
-        self.health.record('armed', self.controller.armed)
+        self.health.record(interface.KEY_ARMED, self.controller.armed)
+        self.health.record(interface.KEY_FALLEN, self.controller.fallen)
         self.health.record('gain', np.round(self.controller.gain, 4).tolist())
         self.health.record('outputs', self.outputs)
         self.health.record('saturated_share', self.saturated / self.outputs if self.outputs else 0.0)
-        if self.latencies:
-            self.health.record('latency_p50', float(np.percentile(self.latencies, 50)))
-            self.health.record('latency_max', float(np.max(self.latencies)))
-            self.latencies.clear()
+        self.health.record('state_gaps', self.state_gaps)
+        self.health.record('bridged_outputs', self.bridged_outputs)
+        if self.latency.samples:
+            self.health.record(interface.KEY_LATENCY_P50, self.latency.percentile(0.5))
+            self.health.record(interface.KEY_LATENCY_P99, self.latency.percentile(0.99))
+            self.health.record(interface.KEY_LATENCY_MAX, self.latency.maximum)
+            self.health.record(interface.KEY_LATENCY_SAMPLES, self.latency.samples)
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [to_diagnostic_status(self.health, f'{self.get_name()}: controller', 'balbot_controller')]
+        array.status = [to_diagnostic_status(self.health, f'{self.get_name()}: controller',
+                                             interface.HARDWARE_CONTROLLER)]
         self.diagnostics_pub.publish(array)
 
 
+def release(node):
+    """Zero torque as the node goes, while its context is alive (it is after a signal: balbot_node.runtime)."""
+    if node.context.ok():
+        node.publish_zero()
+
+
 def main(args=None):
-    # See balbot_model.shutdown: the context stays alive to send zero torque.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop_on_signals()
-    node = None
-    try:
-        node = LqrNode()
-        spin_until_stopped(EventsExecutor(), node, rclpy.ok)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, WeightError) as error:  # a bad parameter or parameter file
-        sys.exit(f'lqr_node: {error}')
-    finally:
-        if node is not None and rclpy.ok():
-            node.publish_zero()
-        rclpy.try_shutdown()
+    run_node('lqr_node', LqrNode, args, release)
 
 
 if __name__ == '__main__':

@@ -37,6 +37,7 @@ from balbot_driver.wheel_odometry import RejectedReadingError, WheelOdometry
 from balbot_model.health import Health
 from balbot_model.interface import WHEEL_JOINTS
 from balbot_model.motor import GearedMotor
+from balbot_node.scheduling import declare_realtime
 
 
 class EncoderNode(Node):
@@ -94,6 +95,7 @@ class EncoderNode(Node):
         self.opened_at = None
         self.last_valid = None
         self.health = Health()
+        declare_realtime(self, self.health)
         self.last_logged_fault = None
         self.published = 0
         self.publisher = self.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)

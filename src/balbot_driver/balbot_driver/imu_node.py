@@ -43,6 +43,7 @@ from balbot_driver.node_support import (
 )
 from balbot_driver.timing import Backoff
 from balbot_model.health import Health
+from balbot_node.scheduling import declare_realtime
 
 
 class ImuNode(Node):
@@ -104,6 +105,7 @@ class ImuNode(Node):
 
         self.bus_name = f'/dev/i2c-{self.bus_number}' + (' (emulated)' if self.use_emulator else '')
         self.health = Health()
+        declare_realtime(self, self.health)
         self.bus = None
         self.chip = None
         self.ready = False

@@ -44,6 +44,7 @@ from balbot_driver.timing import Backoff, Freshness
 from balbot_driver.wheel_drive import WheelDrive
 from balbot_model.health import WARN, Health
 from balbot_model.interface import WHEEL_JOINTS
+from balbot_node.scheduling import declare_realtime
 
 QIK_SUPPLY_RANGE = (4.5, 13.5)  # V, the Qik 2s9v1's motor supply range
 ERROR_HOLD = 5.0  # s a reported Qik error keeps the diagnostics at WARN
@@ -115,6 +116,7 @@ class QikNode(Node):
         self.link = SerialLink(port, baud, reply_timeout, Backoff(0.1, 2.0))
         self.qik = None  # set once the start-up handshake succeeded on the open port
         self.health = Health()
+        declare_realtime(self, self.health)
         self.last_logged_fault = None
         self.last_stamp = None
         self.next_error_poll = 0.0
