@@ -140,3 +140,40 @@ def test_stale_wheels_give_no_state():
     states = [estimator.on_imu(0.1 + k * PERIOD, *still_imu(0.0, 0.0, rng)) for k in range(40)]
     assert states[0] is not None and states[-1] is None
     assert health.rejected['wheels_stale'] > 0
+
+
+def robot_file_estimator(**kwargs):
+    """The estimator as config/balbot.yaml sets it: it trusts the gyro, so a wrong tilt lingers."""
+    health = Health()
+    kalman = TiltKalman(1.0662e-07, 2.1324e-07, 1.04179e-02, PERIOD)
+    return BalanceStateEstimator(kalman, ImuAxes(), health, calibration_samples=0, **kwargs), health
+
+
+@pytest.mark.parametrize('resync_angle', [0.5, 0.0])
+def test_a_jump_of_the_body_resyncs_the_tilt_within_a_tenth_of_a_second(resync_angle):
+    """sim/reset: the twin jumps from the ground (90°) to 5°, held still, with no rotation for the gyro."""
+    estimator, health = robot_file_estimator(resync_angle=resync_angle)
+    on_ground = feed(estimator, [k * PERIOD for k in range(400)], angle=math.radians(90.0))
+    assert on_ground[-1].theta == pytest.approx(math.radians(90.0), abs=math.radians(2.0))
+    upright = feed(estimator, [(400 + k) * PERIOD for k in range(100)], angle=math.radians(5.0))
+    after_a_tenth = [s.theta for s in upright[20:]]
+    if resync_angle:
+        assert estimator.resyncs == 1
+        assert max(abs(theta - math.radians(5.0)) for theta in after_a_tenth) < math.radians(1.5)
+    else:  # what the resync is for: without it the estimate is still 30° off half a second later
+        assert estimator.resyncs == 0 and min(after_a_tenth) > math.radians(35.0)
+    assert health.total_rejected == 0
+
+
+def test_short_accelerometer_transients_while_balancing_do_not_resync():
+    """A torque reversal bends θ_acc by tens of degrees for a few ms: no resync, the estimate holds."""
+    estimator, _ = robot_file_estimator()
+    rng = np.random.default_rng(4)
+    stamps = [k * PERIOD for k in range(2000)]
+    for k, stamp in enumerate(stamps):
+        estimator.on_wheels(stamp, [0.0, 0.0], [0.0, 0.0])
+        spike = math.radians(40.0) * (1 if k % 40 < 2 else 0) * (-1) ** (k // 40)  # 10 ms of 40°, every 0.2 s
+        estimator.on_imu(stamp, *still_imu(spike, 0.0, rng))
+    assert estimator.resyncs == 0
+    assert estimator.take_disagreement_max() < math.radians(10.0)
+    assert abs(estimator.kalman.angle) < math.radians(2.0)

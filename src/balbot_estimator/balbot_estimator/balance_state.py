@@ -7,6 +7,19 @@ exactly this), so φ = mean(ψ_left, ψ_right) + θ and φ̇ = mean(ψ̇) + θ̇
 ψ̇ low-passed because differenced counts are coarse (one count at 200 Hz is
 0.27 rad/s).
 
+Re-synchronising the tilt: the filter trusts the gyro (the robot file's R
+is large), so once its tilt is wrong it stays wrong for seconds, and a
+wrong tilt at ``enable`` latches a fall at once. That happens when the
+twin is reset (the body jumps from the ground to upright with no rotation
+for the gyro to see), and on the robot when a fall saturates the gyro. The
+estimator therefore low-passes the disagreement θ_acc − θ̂ with time
+constant ``resync_time``; beyond ``resync_angle`` it re-initialises θ from
+the accelerometer (keeping the bias) and counts it (``tilt_resyncs``).
+While balancing, the wheel's acceleration bends θ_acc by up to tens of
+degrees, but only for milliseconds at a torque reversal: the low-pass keeps
+the disagreement to a few degrees (``tilt_disagreement_max`` in
+diagnostics), far below the default 0.5 rad (29°).
+
 Every rejected sample is counted in a :class:`~balbot_model.health.Health`
 under a named reason, and the estimator carries on. No state is produced
 while calibrating or while the wheel data are stale: the controller then
@@ -66,10 +79,12 @@ class BalanceStateEstimator:
     :param max_sample_gap: an IMU gap longer than this restarts the filter [s].
     :param wheel_timeout: wheel data older than this (by stamp) are stale [s].
     :param wheel_rate_time_constant: low-pass on ψ̇ [s].
+    :param resync_angle: low-passed |θ_acc − θ̂| beyond which θ restarts from θ_acc [rad]; 0 never.
+    :param resync_time: time constant of that low-pass [s].
     """
 
     def __init__(self, kalman, axes, health, calibration_samples=100, gyro_bias=0.0, max_sample_gap=0.25,
-                 wheel_timeout=0.1, wheel_rate_time_constant=0.02):
+                 wheel_timeout=0.1, wheel_rate_time_constant=0.02, resync_angle=0.5, resync_time=0.1):
         self.kalman = kalman
         self.axes = axes
         self.health = health
@@ -78,6 +93,10 @@ class BalanceStateEstimator:
         self.max_sample_gap = max_sample_gap
         self.wheel_timeout = wheel_timeout
         self.wheel_rate_time_constant = wheel_rate_time_constant
+        self.resync_angle = resync_angle
+        self.resync_time = resync_time
+        self.resyncs = 0
+        self.disagreement_max = 0.0  # largest low-passed |θ_acc − θ̂| since the last read [rad]
         self.reset()
 
     def reset(self):
@@ -87,6 +106,7 @@ class BalanceStateEstimator:
         self.wheel_angle = None
         self.wheel_rate = 0.0
         self.rate_offsets = np.zeros(3)
+        self.disagreement = 0.0  # low-passed θ_acc − θ̂ [rad]
         self.initialized = False
         if self.calibrator is not None:
             self.calibrator.reset()
@@ -139,12 +159,30 @@ class BalanceStateEstimator:
             return None
         pitch_rate = self.axes.pitch_rate(rate)
         self.kalman.step(dt, pitch_rate, tilt)
+        self.check_agreement(dt, tilt)
         return self.compose(stamp, pitch_rate, tilt, rate)
 
     def start_filter(self, tilt, keep_bias=False):
         bias = self.kalman.bias if keep_bias else self.gyro_bias
         self.kalman.initialize(tilt, bias, bias_variance=self.kalman.process_variance[1, 1] * 100.0)
+        self.disagreement = 0.0
         self.initialized = True
+
+    def check_agreement(self, dt, tilt):
+        """Re-initialise θ from θ_acc when they have disagreed for long (module docstring)."""
+        blend = 1.0 - math.exp(-dt / self.resync_time)
+        self.disagreement += blend * (tilt - self.kalman.angle - self.disagreement)
+        magnitude = abs(self.disagreement)
+        if magnitude > self.disagreement_max:
+            self.disagreement_max = magnitude
+        if self.resync_angle > 0.0 and magnitude > self.resync_angle:
+            self.resyncs += 1
+            self.start_filter(tilt, keep_bias=True)
+
+    def take_disagreement_max(self):
+        """The largest low-passed disagreement since the last call [rad], then start over."""
+        value, self.disagreement_max = self.disagreement_max, 0.0
+        return value
 
     def compose(self, stamp, pitch_rate, tilt, rate):
         """φ = ψ + θ (REFERENCE §1) once the wheels are fresh."""

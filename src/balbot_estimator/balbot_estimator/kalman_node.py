@@ -8,28 +8,30 @@ variance of π²), its variance P[0,0] at orientation_covariance[4], the
 bias-corrected rates with the bias variance P[1,1] at
 angular_velocity_covariance[4]. ``imu/data`` is built only while someone
 subscribes to it.
+
+All parameters are read at start-up only (read-only; a run-time change is
+refused with that reason). ``resync_angle`` and ``resync_time`` re-initialise
+the tilt from the accelerometer when the two have disagreed for long, as
+after ``sim/reset`` (:mod:`balbot_estimator.balance_state`).
 """
 
 import math
-import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from balbot_estimator.balance_state import BalanceStateEstimator
 from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
-from balbot_model import params
+from balbot_model import interface, params
 from balbot_model.health import WARN, Health, to_diagnostic_status
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
-from balbot_model.shutdown import spin_until_stopped, stop_on_signals
+from balbot_node.parameters import declare_parameter
+from balbot_node.runtime import run_node
+from balbot_node.scheduling import declare_realtime
 
 UNESTIMATED_VARIANCE = math.pi**2
 
@@ -41,21 +43,26 @@ def stamp_seconds(header):
 class KalmanNode(Node):
     def __init__(self):
         super().__init__('kalman_node')
-        robot = params.load(self.declare_parameter('parameter_set', 'mr_struggles_v1_1').value)
+        def declare(name, default, description, unit='', low=None, high=None):
+            return declare_parameter(self, name, default, description, unit, low, high)
+
+        robot = params.load(declare('parameter_set', 'mr_struggles_v1_1',
+                                    'shipped parameter set name or path to a parameter YAML'))
         estimator = robot.estimator
-        q_angle = self.declare_parameter('angle_process_variance', estimator.angle_process_variance).value
-        q_bias = self.declare_parameter('bias_process_variance', estimator.bias_process_variance).value
-        r_angle = self.declare_parameter('angle_measurement_variance', estimator.angle_measurement_variance).value
-        samples = self.declare_parameter('calibration_samples', 100).value
-        gyro_bias = self.declare_parameter('gyro_bias', 0.0).value
+        q_angle = declare('angle_process_variance', estimator.angle_process_variance,
+                          'Q_alpha of eq. 45, per 5 ms', 'rad^2', 1e-15, 1.0)
+        q_bias = declare('bias_process_variance', estimator.bias_process_variance,
+                         'Q_bias of eq. 45, per 5 ms', '(rad/s)^2', 1e-15, 1.0)
+        r_angle = declare('angle_measurement_variance', estimator.angle_measurement_variance,
+                          'R of eq. 44: accelerometer tilt variance', 'rad^2', 1e-12, 10.0)
+        samples = declare('calibration_samples', 100, 'gyro samples averaged at start-up; 0 uses gyro_bias', '',
+                          0, 100_000)
+        gyro_bias = declare('gyro_bias', 0.0, 'pitch-rate bias when calibration_samples is 0', 'rad/s', -1.0, 1.0)
         axes = ImuAxes(
-            self.declare_parameter('imu_forward_axis', '+x').value,
-            self.declare_parameter('imu_up_axis', '+z').value,
-            self.declare_parameter('imu_pitch_axis', '+y').value,
+            declare('imu_forward_axis', '+x', 'IMU axis pointing forward, signed: +x, -y, ...'),
+            declare('imu_up_axis', '+z', 'IMU axis pointing up, signed'),
+            declare('imu_pitch_axis', '+y', 'IMU axis of the pitch rotation, signed'),
         )
-        if not (q_angle > 0.0 and q_bias > 0.0 and r_angle > 0.0) or samples < 0:
-            raise ValueError(f'kalman_node: variances must be > 0 and calibration_samples >= 0, got Q = '
-                             f'({q_angle}, {q_bias}), R = {r_angle}, calibration_samples = {samples}')
         self.health = Health()
         self.estimator = BalanceStateEstimator(
             TiltKalman(q_angle, q_bias, r_angle, robot.controller.control_period),
@@ -63,19 +70,26 @@ class KalmanNode(Node):
             self.health,
             calibration_samples=samples,
             gyro_bias=gyro_bias,
-            max_sample_gap=self.declare_parameter('max_sample_gap', 0.25).value,
-            wheel_timeout=self.declare_parameter('wheel_timeout', 0.1).value,
-            wheel_rate_time_constant=self.declare_parameter('wheel_rate_time_constant', 0.02).value,
+            max_sample_gap=declare('max_sample_gap', 0.25, 'an IMU gap longer than this restarts the filter', 's',
+                                   0.001, 10.0),
+            wheel_timeout=declare('wheel_timeout', 0.1, 'wheel data older than this (by stamp) are stale', 's',
+                                  0.001, 10.0),
+            wheel_rate_time_constant=declare('wheel_rate_time_constant', 0.02, 'low-pass on the wheel rate', 's',
+                                             0.0001, 10.0),
+            resync_angle=declare('resync_angle', 0.5, 'low-passed accelerometer/estimate disagreement that '
+                                 're-initialises the tilt; 0 never', 'rad', 0.0, math.pi),
+            resync_time=declare('resync_time', 0.1, 'time constant of that low-pass', 's', 0.001, 10.0),
         )
+        declare_realtime(self, self.health)
         self.published = 0
         self.prepare_messages()
 
-        self.state_pub = self.create_publisher(JointState, 'state', qos_profile_sensor_data)
-        self.imu_pub = self.create_publisher(Imu, 'imu/data', qos_profile_sensor_data)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(Imu, 'imu/data_raw', self.on_imu, qos_profile_sensor_data)
-        self.create_subscription(JointState, 'joint_states', self.on_joints, qos_profile_sensor_data)
-        self.create_service(Trigger, 'reset', self.on_reset)
+        self.state_pub = self.create_publisher(JointState, interface.TOPIC_STATE, qos_profile_sensor_data)
+        self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_FILTERED, qos_profile_sensor_data)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, interface.TOPIC_DIAGNOSTICS, 10)
+        self.create_subscription(Imu, interface.TOPIC_IMU_RAW, self.on_imu, qos_profile_sensor_data)
+        self.create_subscription(JointState, interface.TOPIC_JOINT_STATES, self.on_joints, qos_profile_sensor_data)
+        self.create_service(Trigger, interface.SERVICE_ESTIMATOR_RESET, self.on_reset)
         self.create_timer(1.0, self.publish_diagnostics)
 
     def prepare_messages(self):
@@ -136,28 +150,23 @@ class KalmanNode(Node):
             self.health.set_fault('calibrating the gyro: hold the robot still', WARN)
         elif self.health.fault is not None:
             self.health.clear_fault()
+        self.health.record(interface.KEY_CALIBRATING, self.estimator.calibrating)
         self.health.record('states_published', self.published)
+        self.health.record('tilt_resyncs', self.estimator.resyncs)
+        self.health.record('tilt_disagreement_max', self.estimator.take_disagreement_max())
         self.health.record('gyro_bias', self.estimator.kalman.bias)
         self.health.record('pitch_variance', float(self.estimator.kalman.covariance[0, 0]))
         if self.estimator.calibrator is not None:
             self.health.record('calibration_restarts', self.estimator.calibrator.restarts)
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [to_diagnostic_status(self.health, f'{self.get_name()}: estimator', 'balbot_estimator')]
+        array.status = [to_diagnostic_status(self.health, f'{self.get_name()}: estimator',
+                                             interface.HARDWARE_ESTIMATOR)]
         self.diagnostics_pub.publish(array)
 
 
 def main(args=None):
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop_on_signals()
-    try:
-        spin_until_stopped(EventsExecutor(), KalmanNode(), rclpy.ok)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:  # a bad parameter or parameter file
-        sys.exit(f'kalman_node: {error}')
-    finally:
-        rclpy.try_shutdown()
+    run_node('kalman_node', KalmanNode, args)
 
 
 if __name__ == '__main__':
