@@ -112,3 +112,18 @@ def test_each_instant_publishes_its_encoders_before_its_imu_sample_with_the_same
     assert [kind for kind, _ in published] == ['joints', 'imu'] * 4
     assert all(published[i][1] == published[i + 1][1] for i in range(0, 8, 2))  # one instant each
     assert len({stamp for _, stamp in published}) == 4
+
+
+def test_a_late_first_tick_does_not_put_later_samples_ahead_of_the_clock(sim):
+    """The first tick 1.5 ms late at 200 Hz: the on-time ticks after it would sense 1.5 ms into the future."""
+    node, clock, stamps = sim
+    node.rate = 200.0
+    tick_at(node, clock, 6_500_000)
+    ticks = [k * 5 * MS for k in range(2, 100)]
+    published = []
+    for ns in ticks:
+        tick_at(node, clock, ns)
+        published.append((ns, stamps[-1] - START))
+    assert all(stamp <= ns for ns, stamp in published), 'a sample stamped ahead of the clock'
+    assert [stamp for _, stamp in published] == ticks
+    assert node.samples_missed == 0

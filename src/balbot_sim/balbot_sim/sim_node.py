@@ -6,38 +6,53 @@ Physics follows the wall clock times ``real_time_factor``. Header stamps are
 the node's clock at the start of the run plus simulated time, so with a
 factor other than 1 they run at simulated speed (stamp differences stay
 true sample intervals for the estimator). Sensors are sampled at the
-instants t0 + k / ``rate``, t0 being the first tick of the run (at the last
-physics step before each instant), each at most once: a timer tick a little
+instants t0 + k / ``rate`` (at the last physics step before each instant),
+t0 being the first tick of the run, moved back whenever a tick comes before
+its instant (the first tick may have been late), so that no sample is ever
+taken ahead of the clock: a stamp is never in the future, and latencies
+measured against it are never flattered. Each instant is sensed at most
+once: a timer tick a little
 early or late neither repeats a sample nor skips one, whatever the timer's
 phase against the physics steps; ticks late by more than half a period skip
 samples, and so does a late tick that finds the twin already moved on by a
 torque command to a state it sensed; both are counted (``samples_missed``).
 ``sim/state`` is only published while someone subscribes to it.
 
-Services: ``sim/reset``, ``sim/release`` (let go of a held robot) and
-``sim/push`` (apply the ``push_*`` parameters now), all std_srvs/Trigger.
+The twin starts **held** at ``initial_state``, as a hand holds the real
+robot while the estimator calibrates, until ``sim/release`` (``hold_time``
+< 0, the default; 0 starts it free, > 0 lets go after that many seconds).
+
+Services, all std_srvs/Trigger: ``sim/release`` lets go of a held robot;
+``sim/push`` applies the ``push_*`` parameters now; ``sim/reset`` puts the
+twin back at ``initial_state``, held again (after a fall: ``sim/reset``,
+``enable`` on lqr_node, ``sim/release``; kalman_node re-initialises its
+tilt from the accelerometer by itself when the twin jumps).
+
+Commands: a ``wheel_torque`` effort that is not finite or beyond
+``MAX_PLAUSIBLE_TORQUE_FACTOR`` times the drive's torque limit is rejected
+and counted. A command whose stamp is one of the twin's own sample stamps
+answers that sample; their count since the run started is the
+``commands_answering_samples`` diagnostic of the readiness contract
+(:mod:`balbot_node.readiness`).
 """
 
 import math
-import sys
+from collections import deque
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
-from balbot_model import params
+from balbot_model import interface, params
 from balbot_model.dynamics import STATE_NAMES
 from balbot_model.health import ERROR, WARN, Health, to_diagnostic_status
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
-from balbot_model.shutdown import spin_until_stopped, stop_on_signals
+from balbot_node.runtime import run_node
+from balbot_node.scheduling import declare_realtime
 from balbot_sim.sensors import EncoderModel, ImuModel
 from balbot_sim.twin import Push, Twin
 
@@ -47,6 +62,12 @@ NO_COMMAND = np.zeros(2)
 # An instant this close to a physics step counts as on it: summed steps drift by ~1e-15 s, and
 # after an overrun the twin's steps line up with the sensor instants exactly.
 INSTANT_TOLERANCE = 1e-6  # s
+# A tick this much before its instant still senses it (timer jitter); an earlier one moves the phase.
+EARLY_TOLERANCE = 50e-6  # s
+# A wheel command beyond this many times the drive's torque limit is no command the drive could
+# follow: rejected, not clipped (1e308 N·m once overflowed the actuator lag to NaN).
+MAX_PLAUSIBLE_TORQUE_FACTOR = 10.0
+REMEMBERED_SAMPLES = 100  # own sample stamps a command may answer (0.5 s at 200 Hz)
 
 
 class SimNode(Node):
@@ -58,7 +79,7 @@ class SimNode(Node):
         self.real_time_factor = self.declare_parameter('real_time_factor', 1.0).value
         initial_state = self.declare_parameter('initial_state', [0.0, math.radians(5.0), 0.0, 0.0]).value
         seed = self.declare_parameter('seed', 0).value
-        self.hold_time = self.declare_parameter('hold_time', 0.0).value
+        self.hold_time = self.declare_parameter('hold_time', -1.0).value
         self.command_timeout = self.declare_parameter('command_timeout', 0.05).value
         self.declare_parameter('push_force', 0.0)
         self.declare_parameter('push_duration', 0.1)
@@ -75,19 +96,22 @@ class SimNode(Node):
         self.accel_variance = self.imu.accel_noise_std**2
         self.command = NO_COMMAND
         self.command_received = None  # clock [ns]
+        self.max_plausible_torque = MAX_PLAUSIBLE_TORQUE_FACTOR * robot.drive.torque_limit
         self.pushed_automatically = False
         self.health = Health()
+        declare_realtime(self, self.health)
         self.start_run()
         self.prepare_messages()
 
-        self.imu_pub = self.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
-        self.joint_pub = self.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
-        self.truth_pub = self.create_publisher(JointState, 'sim/state', qos_profile_sensor_data)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(JointState, 'wheel_torque', self.on_wheel_torque, qos_profile_sensor_data)
-        self.create_service(Trigger, 'sim/reset', self.on_reset)
-        self.create_service(Trigger, 'sim/release', self.on_release)
-        self.create_service(Trigger, 'sim/push', self.on_push)
+        self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_RAW, qos_profile_sensor_data)
+        self.joint_pub = self.create_publisher(JointState, interface.TOPIC_JOINT_STATES, qos_profile_sensor_data)
+        self.truth_pub = self.create_publisher(JointState, interface.TOPIC_SIM_STATE, qos_profile_sensor_data)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, interface.TOPIC_DIAGNOSTICS, 10)
+        self.create_subscription(JointState, interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque,
+                                 qos_profile_sensor_data)
+        self.create_service(Trigger, interface.SERVICE_SIM_RESET, self.on_reset)
+        self.create_service(Trigger, interface.SERVICE_SIM_RELEASE, self.on_release)
+        self.create_service(Trigger, interface.SERVICE_SIM_PUSH, self.on_push)
         self.create_timer(1.0 / (self.rate * self.real_time_factor), self.on_sensor_tick)
         self.create_timer(1.0, self.publish_diagnostics)
 
@@ -114,6 +138,8 @@ class SimNode(Node):
         self.last_sample = -1  # index k of the last sensor instant published
         self.last_sensed = None  # simulated time of the last state published [s]
         self.samples_missed = 0
+        self.sample_stamps = deque(maxlen=REMEMBERED_SAMPLES)  # [ns] of the samples published
+        self.answered_commands = 0
         self.pushed_automatically = False
         if self.hold_time == 0.0:
             self.twin.release()
@@ -189,15 +215,23 @@ class SimNode(Node):
         if not np.all(np.isfinite(command)):
             self.health.reject('torque_not_finite')
             return
+        if np.max(np.abs(command)) > self.max_plausible_torque:
+            self.health.reject('torque_implausible')
+            return
         self.sync()  # the old command holds until this instant
         self.command = command
         self.command_received = self.now_ns()
+        if message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec in self.sample_stamps:
+            self.answered_commands += 1
 
     def on_sensor_tick(self):
         now = self.simulated_target()
         if self.first_tick is None:
             self.first_tick = now  # the timer's phase: instants are first_tick + k / rate
-        sample = round((now - self.first_tick) * self.rate)
+        position = (now - self.first_tick) * self.rate
+        sample = round(position)
+        if (sample - position) / self.rate > EARLY_TOLERANCE:
+            self.first_tick = now - sample / self.rate  # the phase came from a late tick: move it back to now
         if sample <= self.last_sample:
             return  # the timer fired early: this instant was sensed already
         if self.last_sample >= 0:
@@ -210,7 +244,9 @@ class SimNode(Node):
             self.samples_missed += 1
             return
         self.last_sensed = self.twin.time
-        self.stamp.sec, self.stamp.nanosec = divmod(self.origin + int(self.twin.time * 1e9), 1_000_000_000)
+        stamp_ns = self.origin + int(self.twin.time * 1e9)
+        self.stamp.sec, self.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self.sample_stamps.append(stamp_ns)
         self.publish_sensors()
         if self.command_received is not None and not self.command_is_fresh():
             self.health.record('command', 'stale: zero torque')
@@ -276,27 +312,19 @@ class SimNode(Node):
     def publish_diagnostics(self):
         self.health.record('sim_time', self.twin.time)
         self.health.record('samples_missed', self.samples_missed)
-        self.health.record('held', self.twin.held)
-        self.health.record('fallen', self.twin.fallen)
+        self.health.record(interface.KEY_HELD, self.twin.held)
+        self.health.record(interface.KEY_FALLEN, self.twin.fallen)
+        self.health.record(interface.KEY_ANSWERED_COMMANDS, self.answered_commands)
         self.health.record('applied_torque', float(self.twin.applied.sum()))
         self.report_hold()
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [to_diagnostic_status(self.health, f'{self.get_name()}: twin', 'balbot_sim')]
+        array.status = [to_diagnostic_status(self.health, f'{self.get_name()}: twin', interface.HARDWARE_SIM)]
         self.diagnostics_pub.publish(array)
 
 
 def main(args=None):
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop_on_signals()
-    try:
-        spin_until_stopped(EventsExecutor(), SimNode(), rclpy.ok)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:  # a bad parameter or parameter file
-        sys.exit(f'sim_node: {error}')
-    finally:
-        rclpy.try_shutdown()
+    run_node('sim_node', SimNode, args)
 
 
 if __name__ == '__main__':
