@@ -14,7 +14,6 @@ import math
 import signal
 import subprocess
 import sys
-import time
 from collections import defaultdict
 
 import numpy as np
@@ -25,8 +24,9 @@ from sensor_msgs.msg import Imu, JointState
 
 from balbot_controller.lqr_node import default_max_torque
 from balbot_model import params
+from balbot_node.client import wait_until
+from balbot_node.readiness import ReadinessMonitor
 
-HOLD = 2.0  # s the twin is held while the estimator calibrates
 FREE = 6.0  # s of free run recorded after the release
 ROBOT = params.load('mr_struggles_v1_1')  # config/balbot.yaml's parameter_set
 # Best effort like the recorder, with room to absorb a busy moment in the test process.
@@ -35,15 +35,6 @@ PROBE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 def stamp_ns(message):
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
-
-
-def wait_until(condition, timeout, what):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        time.sleep(0.05)
-    raise TimeoutError(f'{what} not within {timeout} s')
 
 
 def rms(values):
@@ -70,23 +61,24 @@ def twin_run(nodes, probe, tmp_path):
         30,
         'kalman_node and lqr_node subscribed',
     )
-    sim = nodes(
-        'balbot_sim.sim_node',
-        params={'hold_time': HOLD, 'initial_state': [0.0, math.radians(1.0), 0.0, 0.0], 'seed': 3},
-    )
+    sim = nodes('balbot_sim.sim_node', params={'initial_state': [0.0, math.radians(1.0), 0.0, 0.0], 'seed': 3})
     wait_until(
         lambda: all(graph.count_subscribers(t) >= 2 for t in ('sim/state', 'wheel_torque', 'imu/data_raw')),
         30,
         'recorder subscribed to the twin',
     )
+    monitor = ReadinessMonitor(probe)
+    monitor.wait(60.0, [recorder, sim])
+    monitor.close()
+    assert probe.trigger('sim/release').success
+    released = stamp_ns(probe.received('sim/state')[-1][1])
 
     def recorded_long_enough():
         truth = probe.received('sim/state')
-        return len(truth) > 1 and stamp_ns(truth[-1][1]) - stamp_ns(truth[0][1]) > (HOLD + FREE) * 1e9
+        return stamp_ns(truth[-1][1]) - released > FREE * 1e9
 
-    wait_until(recorded_long_enough, 60, f'{HOLD + FREE} s of sim/state')
-    sim.stop()
-    time.sleep(0.3)
+    wait_until(recorded_long_enough, 60, f'{FREE} s of sim/state after the release')
+    sim.stop()  # what the recorder had not yet written is outside [first, last] of the bag below
     assert recorder.stop(signal.SIGINT) == 0, recorder.output()
     return bag, {t: probe.received(t) for t in ('sim/state', 'state', 'wheel_torque', 'imu/data_raw')}
 
@@ -160,12 +152,16 @@ def test_recorded_twin_run_analysis_matches_the_test(twin_run, tmp_path):
     assert estimator['kalman_rmsd_rad'] == pytest.approx(rms(kalman), rel=0.01)
     assert estimator['accel_rmsd_rad'] == pytest.approx(rms(raw), rel=0.01)
 
-    # Saturation at the controller's own limit, split over two wheels.
+    # Saturation at the controller's own limit, split over two wheels, over the control law's outputs in the
+    # run: the torques that answer a state sample (not the degraded mode's between states).
     limit = default_max_torque(ROBOT) / ROBOT.motor.count
     assert summary['options']['max_torque_per_wheel_nm'] == pytest.approx(limit)
-    efforts = [m.effort for _, m in recorded['wheel_torque'] if stamp_ns(m) >= release]
-    saturated = np.mean([any(abs(e) >= limit - 1e-9 for e in effort) for effort in efforts])
-    assert summary['saturation']['saturated_share'] == pytest.approx(saturated, abs=1e-12)
+    answered = {stamp_ns(m) for _, m in recorded['state']}
+    efforts = [m.effort for _, m in recorded['wheel_torque'] if stamp_ns(m) >= release and stamp_ns(m) in answered]
+    saturated = [any(abs(e) >= limit - 1e-9 for e in effort) for effort in efforts]
+    assert summary['saturation']['samples'] == len(efforts) > 500
+    assert summary['saturation']['saturated_samples'] == sum(saturated)
+    assert summary['saturation']['saturated_share'] == pytest.approx(np.mean(saturated), abs=1e-12)
 
     # Latency of the torques that answer a state sample: log time minus the carried stamp.
     state_stamps = {stamp_ns(m) for _, m in recorded['state']}
@@ -175,6 +171,9 @@ def test_recorded_twin_run_analysis_matches_the_test(twin_run, tmp_path):
     assert latency['sensor_to_torque_p50_s'] == pytest.approx(np.median(delays), rel=1e-9)
     assert latency['sensor_to_torque_max_s'] == pytest.approx(max(delays), rel=1e-9)
     assert 0.0 < latency['sensor_to_torque_p50_s'] <= latency['sensor_to_torque_p99_s'] < 1.0
+    # lqr_node's own figures, from its last diagnostics: every state it answered since it started.
+    assert latency['controller_samples'] > 500
+    assert 0.0 < latency['controller_p50_s'] <= latency['controller_p99_s'] <= latency['controller_max_s'] < 1.0
 
     streams = summary['streams']
     assert streams['/sim/state']['count'] == len(recorded['sim/state'])

@@ -7,13 +7,17 @@ Choices, stated once:
 
 - Time axis: header stamps (sensor time), from the earliest stamp of the
   run's sensor-derived topics. The *run* starts at ``start`` if given; else,
-  with ``sim/state``, at its first sample with a non-zero rate (the twin
-  released from its hold); else at the first ``wheel_torque`` sample with a
+  with ``sim/state``, at its earliest-stamped sample with a non-zero rate
+  (the twin released from its hold); else at the first ``wheel_torque`` sample with a
   non-zero effort (on the robot: the controller acting).
 - Tilt and travel come from the ground truth ``sim/state`` when the bag has
   it, else from the estimator's ``state``.
-- Saturation: a ``wheel_torque`` sample is saturated when a wheel's
-  |effort| is within 1e-9 N·m of the per-wheel limit. The bag does not carry
+- Saturation share: over the control law's outputs in the run, i.e. the
+  ``wheel_torque`` samples stamped at or after the run start whose stamp is
+  that of a ``state`` sample (every torque when the bag has no ``state``);
+  the controller's degraded-mode outputs between states are left out. A
+  sample is saturated when a wheel's |effort| is within 1e-9 N·m of the
+  per-wheel limit. The bag does not carry
   the controller's ``max_torque``, so the limit is given, or inferred from
   the parameter set as lqr_node does (both motors' stall torque at the
   battery voltage, capped at ``drive.torque_limit``), split over the wheels.
@@ -24,7 +28,9 @@ Choices, stated once:
   stamp, over torques whose stamp is that of a ``state`` sample (the
   watchdog's zero torques carry their own time and are left out). Log time
   is the recorder's receive time, so the figure includes one DDS hop to the
-  recorder.
+  recorder. The loop's own latency, without that hop, is lqr_node's
+  (``controller_*``): state stamp to its torque, every answered state since
+  the node started, from its last ``diagnostics`` in the bag.
 - Covariance (Fig. 19): the full 2×2 Kalman P is not in a standard message;
   ``imu/data`` carries P[0,0] in ``orientation_covariance[4]`` and P[1,1] in
   ``angular_velocity_covariance[4]``. The norm shown is that of diag(P),
@@ -38,6 +44,7 @@ import numpy as np
 from balbot_analysis import metrics
 from balbot_analysis.bag_io import BagError
 from balbot_analysis.signals import header_stamps_ns, imu_series, joint_series
+from balbot_model import interface
 from balbot_model.actuator import stall_limited_torque
 
 TRUTH, ESTIMATE, RAW_IMU, FILTERED_IMU, TORQUE = 'sim/state', 'state', 'imu/data_raw', 'imu/data', 'wheel_torque'
@@ -103,7 +110,7 @@ def analyse(bag, options, required=()):
         'tilt': _tilt(series, t0_ns, start_ns, options, curves),
         'saturation': _saturation(series, t0_ns, start_ns, options, curves),
         'estimator': _estimator(series, t0_ns, curves),
-        'latency': _latency(series),
+        'latency': {**_latency(series), **_controller_latency(bag, options.namespace)},
         'streams': _streams(bag),
     }
     return Analysis(summary, curves)
@@ -134,7 +141,7 @@ def _run_start(series, t0_ns, start):
         # A held twin reports exactly zero rates; the first non-zero one is the release.
         moving = np.flatnonzero(np.any(np.nan_to_num(truth.velocity) != 0.0, axis=1))
         if len(moving):
-            return int(truth.stamp_ns[moving[0]])
+            return int(truth.stamp_ns[moving].min())
     torque = series.get(TORQUE)
     if torque is not None:
         acting = np.flatnonzero(np.any(np.nan_to_num(torque.effort) != 0.0, axis=1))
@@ -180,9 +187,9 @@ def _saturation(series, t0_ns, start_ns, options, curves):
     if torque is None:
         return {'skipped': f'no {TORQUE} in the bag'}
     curves['torque'] = {'t': _seconds(torque.stamp_ns, t0_ns), 'effort': torque.effort, 'names': torque.names}
-    run = torque.stamp_ns >= start_ns
+    run = control_outputs(series) & (torque.stamp_ns >= start_ns)
     if not run.any():
-        return {'skipped': f'no {TORQUE} after the run start'}
+        return {'skipped': f'no {TORQUE} answering a {ESTIMATE} sample after the run start'}
     result = metrics.saturation(torque.effort[run], options.max_torque)
     return {
         'samples': int(run.sum()),
@@ -225,13 +232,19 @@ def _estimator(series, t0_ns, curves):
     return result
 
 
+def control_outputs(series):
+    """Mask of the ``wheel_torque`` samples that answer a ``state`` sample (all of them without ``state``)."""
+    torque, estimate = series[TORQUE], series.get(ESTIMATE)
+    if estimate is None:
+        return np.ones(len(torque.stamp_ns), bool)
+    return np.isin(torque.stamp_ns, estimate.stamp_ns)
+
+
 def _latency(series):
-    torque, estimate = series.get(TORQUE), series.get(ESTIMATE)
+    torque = series.get(TORQUE)
     if torque is None:
         return {'skipped': f'no {TORQUE} in the bag'}
-    answers = np.ones(len(torque.stamp_ns), bool)
-    if estimate is not None:
-        answers = np.isin(torque.stamp_ns, estimate.stamp_ns)
+    answers = control_outputs(series)
     if not answers.any():
         return {'skipped': f'no {TORQUE} stamp matches a {ESTIMATE} stamp'}
     result = metrics.latency(torque.log_ns[answers], torque.stamp_ns[answers])
@@ -243,6 +256,25 @@ def _latency(series):
         'sensor_to_torque_max_s': result['max'],
         'samples': result['samples'],
     }
+
+
+def _controller_latency(bag, namespace):
+    """lqr_node's own sensor-to-torque figures, from its last diagnostics that carry them."""
+    topic = bag.topic(interface.TOPIC_DIAGNOSTICS, namespace)
+    keys = {'controller_p50_s': interface.KEY_LATENCY_P50, 'controller_p99_s': interface.KEY_LATENCY_P99,
+            'controller_max_s': interface.KEY_LATENCY_MAX, 'controller_samples': interface.KEY_LATENCY_SAMPLES}
+    if topic is None or topic.msgtype != DIAGNOSTICS:
+        return {}
+    for message in reversed(topic.messages):
+        for status in message.status:
+            values = {v.key: v.value for v in status.values}
+            if status.hardware_id == interface.HARDWARE_CONTROLLER and interface.KEY_LATENCY_P99 in values:
+                try:
+                    return {name: (int if name == 'controller_samples' else float)(values[key])
+                            for name, key in keys.items()}
+                except (KeyError, ValueError):
+                    return {}
+    return {}
 
 
 def _streams(bag):

@@ -46,8 +46,13 @@ def markdown(summary, plots=()):
         lines.append(f'| sensor-to-torque latency | skipped: {lat["skipped"]} |')
     else:
         lines.append(
-            f'| sensor-to-torque latency p50 / p99 / max | {_ms(lat["sensor_to_torque_p50_s"])} / '
+            f'| sensor-to-torque latency via the recorder p50 / p99 / max | {_ms(lat["sensor_to_torque_p50_s"])} / '
             f'{_ms(lat["sensor_to_torque_p99_s"])} / {_ms(lat["sensor_to_torque_max_s"])} ({lat["samples"]}) |'
+        )
+    if 'controller_p99_s' in lat:
+        lines.append(
+            f'| loop latency (lqr_node: sensor stamp → torque) p50 / p99 / max | {_ms(lat["controller_p50_s"])} / '
+            f'{_ms(lat["controller_p99_s"])} / {_ms(lat["controller_max_s"])} ({lat["controller_samples"]}) |'
         )
     lines += [
         '',
