@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import Imu, JointState
-from std_srvs.srv import Trigger
+
+from balbot_node.client import wait_until
+from balbot_node.readiness import LoopReadiness, ReadinessMonitor
 
 PERIOD = 0.005  # control period of mr_struggles_v1_1 [s]
 START_TILT = math.radians(5.0)
@@ -19,8 +21,9 @@ def stamp(message):
 
 
 def twin_params(**extra):
-    return {'hold_time': -1.0, 'initial_state': [0.0, START_TILT, 0.0, 0.0], 'push_force': 0.15,
-            'push_duration': 0.1, 'push_height': 0.1, **extra}
+    """The twin starts held (sim_node's default) at 5 deg, with the A.2 push ready."""
+    return {'initial_state': [0.0, START_TILT, 0.0, 0.0], 'push_force': 0.15, 'push_duration': 0.1,
+            'push_height': 0.1, **extra}
 
 
 def watch(probe):
@@ -30,33 +33,35 @@ def watch(probe):
     probe.subscribe('diagnostics', DiagnosticArray, qos=10)
 
 
-def twin_is_commanded(probe):
-    for _, array in probe.received('diagnostics'):
-        for status in array.status:
-            if status.hardware_id == 'balbot_sim' and any(v.key == 'command' and v.value == 'fresh'
-                                                          for v in status.values):
-                return True
-    return False
+def wait_for_chain(probe, processes, state_topic='state', timeout=60.0):
+    """Until the controller is in the loop, by the one readiness contract (balbot_node.readiness)."""
+    estimator = state_topic == 'state'
+    monitor = ReadinessMonitor(probe, state_topic, LoopReadiness(estimator=estimator))
+    try:
+        monitor.wait(timeout, processes)
+    finally:
+        monitor.close()
 
 
-def wait_for_chain(probe, state_topic='state', timeout=40.0):
-    """Until the estimate (or truth) flows, the controller answers and the twin hears it."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if len(probe.received(state_topic)) > 50 and len(probe.received('wheel_torque')) > 50 \
-                and twin_is_commanded(probe):
-            return
-        time.sleep(0.1)
-    raise TimeoutError('the chain did not connect')
+def sim_seconds(probe):
+    """Stamp of the newest ground-truth sample [s]: the twin's own clock, to wait on."""
+    truth = probe.received('sim/state')
+    return stamp(truth[-1][1]) if truth else -math.inf
+
+
+def wait_sim_time(probe, seconds):
+    """Until the twin's stamps have advanced ``seconds`` past now."""
+    target = sim_seconds(probe) + seconds
+    wait_until(lambda: sim_seconds(probe) >= target, 10.0 * seconds + 20.0, f'{seconds} s more of sim/state')
 
 
 def release_push_and_wait(probe, balance_time=10.0, push_after=3.0):
     """Release the held twin, push it once, let it balance; returns the release stamp."""
-    assert probe.call(Trigger, 'sim/release', Trigger.Request()).success
-    released = stamp(probe.received('sim/state')[-1][1])
-    time.sleep(push_after)
-    assert probe.call(Trigger, 'sim/push', Trigger.Request()).success
-    time.sleep(balance_time - push_after)
+    assert probe.trigger('sim/release').success
+    released = sim_seconds(probe)
+    wait_sim_time(probe, push_after)
+    assert probe.trigger('sim/push').success
+    wait_sim_time(probe, balance_time - push_after)
     return released
 
 
@@ -80,10 +85,9 @@ def assert_balanced(truth, balance_time):
 
 def test_twin_balances_from_5_degrees_and_a_push(nodes, probe):
     watch(probe)
-    nodes('balbot_estimator.kalman_node')
-    nodes('balbot_controller.lqr_node', params={'autostart': True})
-    nodes('balbot_sim.sim_node', params=twin_params())
-    wait_for_chain(probe)
+    started = [nodes('balbot_estimator.kalman_node'), nodes('balbot_controller.lqr_node', params={'autostart': True}),
+               nodes('balbot_sim.sim_node', params=twin_params())]
+    wait_for_chain(probe, started)
     released = release_push_and_wait(probe)
     truth = truth_after(probe, released)
     assert_balanced(truth, 10.0)
@@ -96,31 +100,45 @@ def test_twin_balances_from_5_degrees_and_a_push(nodes, probe):
 
 def test_controller_balances_on_ground_truth(nodes, probe):
     watch(probe)
-    nodes('balbot_controller.lqr_node', params={'autostart': True}, remaps={'state': 'sim/state'})
-    nodes('balbot_sim.sim_node', params=twin_params())
-    wait_for_chain(probe, state_topic='sim/state')
+    started = [nodes('balbot_controller.lqr_node', params={'autostart': True}, remaps={'state': 'sim/state'}),
+               nodes('balbot_sim.sim_node', params=twin_params())]
+    wait_for_chain(probe, started, state_topic='sim/state')
     released = release_push_and_wait(probe)
     assert_balanced(truth_after(probe, released), 10.0)
 
 
-def test_killing_the_estimator_zeroes_the_torque_within_three_periods(nodes, probe):
+def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe):
+    """The degraded mode (balbot_controller.watchdog): hold the last torque, ramp it, then zero for good."""
     watch(probe)
     estimator = nodes('balbot_estimator.kalman_node')
-    nodes('balbot_controller.lqr_node', params={'autostart': True})
-    nodes('balbot_sim.sim_node', params=twin_params())
-    wait_for_chain(probe)
-    assert probe.call(Trigger, 'sim/release', Trigger.Request()).success
-    time.sleep(1.0)
+    started = [estimator, nodes('balbot_controller.lqr_node', params={'autostart': True}),
+               nodes('balbot_sim.sim_node', params=twin_params())]
+    wait_for_chain(probe, started)
+    assert probe.trigger('sim/release').success
+    wait_sim_time(probe, 1.0)
     estimator.kill()
-    time.sleep(1.0)
+    killed = sim_seconds(probe)
+    wait_until(lambda: any(stamp(m) > killed + 0.2 for _, m in probe.received('wheel_torque')), 20.0,
+               'torques 0.2 s after the estimator died')
 
     last_state = max(stamp(m) for _, m in probe.received('state'))
-    after = [(stamp(m), m.effort[0] + m.effort[1]) for _, m in probe.received('wheel_torque')
+    answer = next((m for _, m in reversed(probe.received('wheel_torque')) if stamp(m) == last_state), None)
+    assert answer is not None, 'the answer to the last state was not received'
+    held = answer.effort[0] + answer.effort[1]
+    after = [(stamp(m) - last_state, m.effort[0] + m.effort[1]) for _, m in probe.received('wheel_torque')
              if stamp(m) > last_state]
     assert after, 'no torque command after the estimator died'
-    first_zero = next(t for t, torque in after if torque == 0.0)
-    assert first_zero - last_state <= 3 * PERIOD
-    assert all(torque == 0.0 for t, torque in after if t >= first_zero)
+    # lqr_node's defaults: hold 20 ms, zero at 50 ms, counted from when it received the last state, which
+    # is this stamp plus the loop's latency: allow that much on the far edges.
+    hold, zero_at, latency_margin = 4 * PERIOD, 10 * PERIOD, 2 * PERIOD
+    assert held != 0.0
+    assert all(torque == held for age, torque in after if age <= hold), 'not held for the first 20 ms'
+    assert all(torque == 0.0 for age, torque in after if age >= zero_at + latency_margin), 'not zero after 50 ms'
+    magnitudes = [torque / held for _, torque in after]
+    assert all(0.0 <= m <= 1.0 for m in magnitudes), 'the bridge changed sign or grew'
+    assert all(a >= b for a, b in zip(magnitudes, magnitudes[1:], strict=False)), 'the bridge is not monotonic'
+    assert any(0.0 < m < 1.0 for m in magnitudes), 'no ramp: the torque was cut, not ramped'
+    assert max(age for age, _ in after) > 0.2, 'the bridge stopped sending'
 
 
 @pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])
