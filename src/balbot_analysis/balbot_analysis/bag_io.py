@@ -124,6 +124,21 @@ class BagWriter:
         self._writer.write(self._connections[topic], int(log_time_ns), raw)
         self.counts[topic] += 1
 
+    def writer_for(self, topic):
+        """``write(log_time_ns, raw)`` for one topic: :meth:`write` with its lookups done once.
+
+        The recorder's per-message path; ``log_time_ns`` must be an int [ns since epoch].
+        """
+        connection = self._connections[topic]
+        write = self._writer.write
+        counts = self.counts
+
+        def write_topic(log_time_ns, raw):
+            write(connection, log_time_ns, raw)
+            counts[topic] += 1
+
+        return write_topic
+
     def write_message(self, topic, log_time_ns, message):
         """Serialize a rosbags message object and write it."""
         msgtype = self._connections[topic].msgtype

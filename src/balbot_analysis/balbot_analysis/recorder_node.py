@@ -18,16 +18,36 @@ Parameters (all read-only after start):
 - ``flush_period`` [s]: how often to push data to disk (default 1.0); a
   killed recorder loses at most this much.
 
-SIGINT or SIGTERM closes the bag (summary and ``metadata.yaml``).
+SIGINT or SIGTERM closes the bag (summary and ``metadata.yaml``). A bad
+``--params-file`` or parameter is one line on stderr and exit code 1.
+
+The node spins on rclpy's EventsExecutor through
+:func:`balbot_model.shutdown.spin_until_stopped`, as the other balbot nodes
+do: rclpy's default executor rebuilds its wait set in Python for every
+message and cost ~260 µs of CPU per recorded message at the twin's ~1200
+messages/s, against ~60 µs now (``bench/bench_recorder.py``).
+
+Log time is the receive time on the node's clock, read in the
+subscription callback. With ``use_sim_time`` false (the default) that clock
+is the system clock, and the callback reads it with :func:`time.time_ns`
+(the same ``CLOCK_REALTIME``, ~3 µs cheaper per message than
+``get_clock().now()``); with ``use_sim_time`` true, at start or set later,
+it reads the ROS clock (``/clock``), as ``ros2 bag record --use-sim-time``
+does.
 """
 
 import importlib
+import re
 import sys
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -36,11 +56,13 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
 from balbot_analysis.bag_io import BagError, qos_profile
 from balbot_analysis.recording import BALBOT_TOPICS, Recording, check_period, default_output_path, subscription_policy
 from balbot_model.health import to_diagnostic_status
+from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
 #: Subscription history depth: room for bursts while the bag writes [messages].
 QUEUE_DEPTH = 100
@@ -66,6 +88,9 @@ class RecorderNode(Node):
             all_topics=self.get_parameter('all_topics').value,
             namespace=self.get_namespace(),
         )
+        self.now_ns = time.time_ns
+        self._pick_log_clock()
+        self.add_post_set_parameters_callback(lambda _: self._pick_log_clock())
         self.get_logger().info(f'recording to {output} ({self.recording.writer.storage})')
         self.diagnostics = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_timer(discovery_period, self.discover_topics)
@@ -110,9 +135,18 @@ class RecorderNode(Node):
             durability=DurabilityPolicy[durability.upper()],
         )
 
+    def _pick_log_clock(self):
+        """Log times from the system clock, or the ROS clock while ``use_sim_time`` is true."""
+        if self.get_parameter('use_sim_time').value:
+            self.now_ns = lambda: self.get_clock().now().nanoseconds
+        else:
+            self.now_ns = time.time_ns  # what the ROS clock reads without sim time, without its overhead
+
     def writer_for(self, topic):
+        write_topic = self.recording.writer_for(topic)
+
         def write(raw):
-            self.recording.write(topic, self.get_clock().now().nanoseconds, raw)
+            write_topic(self.now_ns(), raw)
 
         return write
 
@@ -149,15 +183,20 @@ def _header(node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    try:
+        _init(args)
+    except RuntimeError as error:  # rclpy's RCLError: a params file missing or not parseable, bad --ros-args
+        print(f'recorder_node: cannot start: {_one_line(error)}', file=sys.stderr)
+        return 1
+    stop_on_signals()
     try:
         node = RecorderNode()
-    except (BagError, ValueError) as error:
-        print(f'recorder_node: {error}', file=sys.stderr)
+    except (BagError, ValueError, ParameterException) as error:
+        print(f'recorder_node: {_one_line(error)}', file=sys.stderr)
         rclpy.try_shutdown()
         return 1
     try:
-        rclpy.spin(node)
+        spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -165,6 +204,27 @@ def main(args=None):
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _init(args):
+    """``rclpy.init`` without rclpy's signal handlers (:mod:`balbot_model.shutdown`).
+
+    rcl logs its own "Failed to parse global arguments" line before raising;
+    that logger is silenced meanwhile, so the caller's line is the only one.
+    A ``--log-level rcl:=...`` given on the command line still applies.
+    """
+    level = rclpy.logging.get_logger_level('rcl')
+    rclpy.logging.set_logger_level('rcl', LoggingSeverity.FATAL)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    finally:
+        if rclpy.logging.get_logger_level('rcl') == LoggingSeverity.FATAL:
+            rclpy.logging.set_logger_level('rcl', level)
+
+
+def _one_line(error):
+    """An rcl error message on one line, without the C source locations rcl appends."""
+    return re.sub(r'\s*,?\s*at \S+\.c:\d+', '', ' '.join(str(error).split())).strip()
 
 
 if __name__ == '__main__':

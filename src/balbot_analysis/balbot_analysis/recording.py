@@ -93,6 +93,10 @@ class Recording:
     def write(self, topic, log_time_ns, raw):
         self.writer.write(topic, log_time_ns, raw)
 
+    def writer_for(self, topic):
+        """``write(log_time_ns, raw)`` for a started topic, for its subscription callback."""
+        return self.writer.writer_for(topic)
+
     def flush(self):
         self.writer.flush()
         for topic, count in self.writer.counts.items():
