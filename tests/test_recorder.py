@@ -164,3 +164,24 @@ def test_bad_parameters_are_refused_at_start(nodes, tmp_path, params, message):
     assert recorder.process.returncode == 1
     assert message in recorder.output()
     assert not (tmp_path / 'bag').exists()
+
+
+@pytest.mark.parametrize(
+    ('content', 'named'),
+    [
+        (None, 'file'),  # missing
+        ('output: [\n', 'file'),  # not a parameter file
+        ('/**:\n  ros__parameters:\n    flush_period: fast\n', 'flush_period'),  # a value of the wrong type
+    ],
+)
+def test_bad_params_file_is_one_line_and_exit_code_1(nodes, tmp_path, content, named):
+    params_file = tmp_path / 'recorder.yaml'
+    if content is not None:
+        params_file.write_text(content)
+    recorder = nodes(RECORDER, params={'output': str(tmp_path / 'bag')}, params_file=params_file)
+    recorder.process.wait(timeout=20)
+    assert recorder.process.returncode == 1
+    lines = recorder.output().strip().splitlines()
+    assert len(lines) == 1, lines
+    assert 'Traceback' not in lines[0] and (str(params_file) if named == 'file' else named) in lines[0]
+    assert not (tmp_path / 'bag').exists()
