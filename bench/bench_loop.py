@@ -1,6 +1,8 @@
-"""Loop latency and rate of the twin graph against a chain of trivial relays (issue 6, part 2).
+"""Loop latency and rate of the twin graph against a chain of trivial relays (issues 6 and 14).
 
     ./balbot run python bench/bench_loop.py [--rates 200 500 1000] [--duration 20] [--rounds 2]
+                                            [--graphs relays relays_events balbot main_job]
+                                            [--realtime {on,off}] [--held] [--dump DIR]
                                             [--out bench/results/loop.json]
 
 For each sensor rate, in one run, alternating for ``--rounds`` rounds of
@@ -12,20 +14,32 @@ the JSON):
 
 * **relays**: three ``bench/relay_node.py`` processes on ``rclpy.spin``'s
   default SingleThreadedExecutor, a source publishing sensor_msgs/Imu at the
-  rate → relay → relay → back to the source: the floor the issue asks for;
+  rate → relay → relay → back to the source: the floor issue 6 asked for;
 * **relays_events**: the same on rclpy's EventsExecutor, the executor the
   balbot nodes spin on, so the ratio to it is what our own work costs;
 * **balbot**: sim_node → kalman_node → lqr_node → sim_node, each in its own
-  process with ``config/balbot.yaml``, the twin released (``hold_time`` −1,
-  then ``sim/release`` once the whole chain runs) and balancing; with
-  ``--held`` the twin stays held (no dynamics) and the controller still
-  answers every sample, for latency alone.
+  process with ``config/balbot.yaml``; the twin starts held (sim_node's
+  default), is released (``sim/release``) once the controller is in the loop
+  by the project's readiness contract (:mod:`balbot_node.readiness`), and
+  balances; with ``--held`` it stays held (no dynamics) and the controller
+  still answers every sample, for latency alone;
+* **main_job**: what ``./balbot twin`` runs (:mod:`balbot_sim.twin_demo`):
+  the balbot graph plus ``balbot_analysis.recorder_node`` recording all its
+  default topics to a temporary directory, and the probe (below) also
+  subscribed to ``imu/data`` and ``sim/state`` as a user watching would be
+  (subscriptions that only count what arrives; ``watched`` in the JSON).
 
-All use ``qos_profile_sensor_data``. A probe
-node in this process subscribes to the first topic (``imu/data_raw`` or
-``relay/imu``) and the last (``wheel_torque`` or ``relay/end``) and matches
-them by header stamp, which both chains carry. Times come from DDS, not from
-the probe's callbacks, so its own executor adds nothing:
+**Headline** (issue 14): each twin graph's p99 over the p99 of the
+EventsExecutor relays measured in the same run,
+``p99_ratio_to_events_floor``; ``p99_ratio_to_default_floor``, over the
+default-executor relays, is kept as context. Both are given for the round
+trip (the printed ratio) and for sensor-to-torque.
+
+All use ``qos_profile_sensor_data``. A probe node in this process
+subscribes to the first topic (``imu/data_raw`` or ``relay/imu``) and the
+last (``wheel_torque`` or ``relay/end``) and matches them by header stamp,
+which both chains carry. Times come from DDS, not from the probe's
+callbacks, so its own executor adds nothing:
 
 * **sensor-to-torque** = write time of the last message − write time of the
   first: two hops plus both nodes' work, up to the moment the controller
@@ -38,14 +52,43 @@ Lost samples are first-topic samples without a matching last-topic sample.
 Publication sequence numbers tell samples the probe itself missed apart from
 samples the chain lost; sensor ticks the source skipped (its timer late by
 more than half a period) show as stamp gaps and are reported apart. The
-probe makes the sensor and torque publishers serve one more reader in both
+probe makes the sensor and torque publishers serve one more reader in all
 graphs alike.
+
+Readiness and the release go through a :class:`balbot_node.client.GraphClient`
+(its node spins in its own thread) and a
+:class:`balbot_node.readiness.ReadinessMonitor`, which is closed (its
+subscriptions destroyed) before the warm-up, so that it adds no load to the
+measured window; a startup that times out says which link is missing. The
+client keeps one subscription, ``diagnostics`` (1 Hz per node), from which
+each twin round records:
+
+* ``controller_latency``: lqr_node's own ``latency_p50/p99/max`` [ms] and
+  ``latency_samples`` (``balbot_model.interface.KEY_LATENCY_*``) from its
+  first diagnostics after the window. They are cumulative since the node
+  started, so they include the readiness wait and the warm-up
+  (``latency_samples_before_window`` says how many samples came before
+  the window) and up to a second after it;
+* ``realtime``: the scheduling sim_node, kalman_node and lqr_node report
+  (``KEY_REALTIME``). ``--realtime off`` starts them with
+  ``realtime_priority:=0`` (``-p <node>:realtime_priority:=0``: no
+  SCHED_FIFO, no mlockall), so the same benchmark measures the loop both
+  ways; ``on`` (the default) leaves ``config/balbot.yaml``'s priorities.
+  The probe, the relays and the recorder always run at normal priority.
+
+Per-node CPU: each process's user + system CPU seconds over the window
+divided by the samples sent in it (first-topic publication sequence
+numbers) is ``cpu_us_per_sample``, keyed by node (sim_node, kalman_node,
+lqr_node, recorder; relay_source, relay_a, relay_b); for the relays,
+``cpu_us_per_hop`` is relay_a's and relay_b's mean, the cost of one
+trivial receive-and-republish.
 """
 
 import argparse
 import json
 import math
 import os
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -53,14 +96,22 @@ from pathlib import Path
 import numpy as np
 from machine import machine_description, sleep_overshoot
 
+from balbot_model import interface
+from balbot_node.errors import GraphError, NotReadyError
+
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS_FILE = ROOT / 'config' / 'balbot.yaml'
 WARMUP = 2.0  # s between the chain running and the measurement
 DRAIN = 0.3  # s the probe keeps listening for last-topic samples after the window
 STARTUP_TIMEOUT = 60.0  # s for discovery and the estimator's gyro calibration
+DIAGNOSTICS_WAIT = 3.0  # s for each loop node's first diagnostics (1 Hz) after the window
 PROBE_DEPTH = 1000  # the probe's queue: it must not be what drops samples
 STALL_PROBE = 10.0  # s of bare 1 ms sleeps before and after the graphs (machine.sleep_overshoot)
 POLL = 0.02  # s between the probe's takes (20 samples at 1 kHz, well within PROBE_DEPTH)
+RELAYS_RUNNING = 200  # relay/end messages that prove the relay chain runs
+LOOP_NODES = {interface.HARDWARE_SIM: 'sim_node', interface.HARDWARE_ESTIMATOR: 'kalman_node',
+              interface.HARDWARE_CONTROLLER: 'lqr_node'}
+RECORDER_HARDWARE = 'bag'  # recorder_node's diagnostics hardware_id
 
 
 class LoopProbe:
@@ -69,17 +120,16 @@ class LoopProbe:
     The probe's subscriptions are never spun by an executor: a thread takes
     whatever has queued every ``POLL`` seconds, so the probe costs the graph
     under test little CPU, and since the times are DDS's, polling late does
-    not change them. Diagnostics and the ``sim/release`` call go through a
-    second, ordinarily spun node.
+    not change them. ``watch`` topics ({topic: message type}) are taken the
+    same way and only counted (``watched``, while the window is recorded).
+    Diagnostics and the ``sim/release`` call go through a GraphClient, not
+    through this node.
     """
 
-    def __init__(self, first, first_type, last, last_type):
+    def __init__(self, first, first_type, last, last_type, watch=None):
         import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        self.rclpy = rclpy
         self.node = rclpy.create_node(f'bench_loop_probe_{os.getpid()}')
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=PROBE_DEPTH,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -87,25 +137,23 @@ class LoopProbe:
             'first': self.node.create_subscription(first_type, first, lambda _: None, qos, raw=True),
             'last': self.node.create_subscription(last_type, last, lambda _: None, qos, raw=True),
         }
+        self.watching = {topic: self.node.create_subscription(kind, topic, lambda _: None, qos, raw=True)
+                         for topic, kind in (watch or {}).items()}
         self.recording = {'first': False, 'last': False}
         self.samples = {'first': [], 'last': []}
         self.counts = {'first': 0, 'last': 0}
-        self.diagnostics = {}
-        self.operator = rclpy.create_node(f'bench_loop_operator_{os.getpid()}')
-        self.operator.create_subscription(DiagnosticArray, 'diagnostics', self.on_diagnostics, 10)
-        self.executor = SingleThreadedExecutor()
-        self.executor.add_node(self.operator)
+        self.watched = dict.fromkeys(self.watching, 0)
         self.running = True
-        self.threads = [threading.Thread(target=self.poll, daemon=True),
-                        threading.Thread(target=self.spin, daemon=True)]
-        for thread in self.threads:
-            thread.start()
+        self.thread = threading.Thread(target=self.poll, daemon=True)
+        self.thread.start()
 
     def poll(self):
         while self.running:
             time.sleep(POLL)
             for key, subscription in self.subscriptions.items():
                 self.drain(key, subscription)
+            for topic, subscription in self.watching.items():
+                self.count(topic, subscription)
 
     def drain(self, key, subscription):
         with subscription.handle:
@@ -119,85 +167,145 @@ class LoopProbe:
                     self.samples[key].append((sec * 1_000_000_000 + nanosec, info['source_timestamp'],
                                               info['received_timestamp'], info['publication_sequence_number']))
 
-    def on_diagnostics(self, array):
-        for status in array.status:
-            self.diagnostics[status.hardware_id or status.name] = {v.key: v.value for v in status.values}
-
-    def spin(self):
-        while self.running and self.rclpy.ok():
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def call_trigger(self, service, timeout=10.0):
-        from std_srvs.srv import Trigger
-
-        client = self.operator.create_client(Trigger, service)
-        if not client.wait_for_service(timeout_sec=timeout):
-            raise RuntimeError(f'service {service} is not available')
-        future = client.call_async(Trigger.Request())
-        deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        if not future.done() or not future.result().success:
-            raise RuntimeError(f'{service} failed')
+    def count(self, topic, subscription):
+        with subscription.handle:
+            while subscription.handle.take_message(subscription.msg_type, True) is not None:
+                if self.recording['first']:
+                    self.watched[topic] += 1
 
     def close(self):
         self.running = False
-        for thread in self.threads:
-            thread.join(timeout=2.0)
-        self.executor.shutdown()
-        self.operator.destroy_node()
+        self.thread.join(timeout=2.0)
         self.node.destroy_node()
 
 
-def start_relays(rate, executor='default'):
-    """The floor: source → relay → relay → source, all trivial."""
+class Diagnostics:
+    """The latest ``diagnostics`` values of each hardware id, and when they arrived, on a GraphClient's node."""
+
+    def __init__(self, client):
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.latest = {}  # hardware id -> (monotonic arrival [s], {key: value})
+        client.node.create_subscription(DiagnosticArray, interface.TOPIC_DIAGNOSTICS, self.on_message, 50)
+
+    def on_message(self, array):
+        arrived = time.monotonic()
+        for status in array.status:
+            self.latest[status.hardware_id or status.name] = (arrived, {v.key: v.value for v in status.values})
+
+    def values(self, hardware_id):
+        return self.latest.get(hardware_id, (None, {}))[1]
+
+    def snapshot(self):
+        return {hardware_id: values for hardware_id, (_, values) in list(self.latest.items())}
+
+    def wait_newer(self, since, hardware_ids, timeout):
+        """Until each of ``hardware_ids`` has reported after ``since`` (monotonic [s]); False on timeout."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if all(self.latest.get(h, (-math.inf, None))[0] > since for h in hardware_ids):
+                return True
+            time.sleep(0.02)
+        return False
+
+
+def start_relays(rate, executor='default', **_):
+    """The floor: source → relay → relay → source, all trivial; {node name: process}."""
     from balbot_sim.processes import NodeProcess
 
     chain = [('relay_source', {'rate': float(rate), 'output': 'relay/imu', 'input': 'relay/end'}),
              ('relay_a', {'input': 'relay/imu', 'output': 'relay/mid'}),
              ('relay_b', {'input': 'relay/mid', 'output': 'relay/end'})]
-    return [NodeProcess('bench.relay_node', name=name, params={**params, 'executor': executor},
-                        params_file=PARAMS_FILE)
-            for name, params in chain]
+    return {name: NodeProcess('bench.relay_node', name=name, params={**params, 'executor': executor},
+                              params_file=PARAMS_FILE)
+            for name, params in chain}
 
 
-def start_twin(rate):
-    """sim_node → kalman_node → lqr_node → sim_node, the twin held until released."""
+def start_twin(rate, realtime=True, **_):
+    """sim_node → kalman_node → lqr_node → sim_node, the twin held (its default) until released."""
     from balbot_sim.processes import NodeProcess
 
-    sim = {'rate': float(rate), 'physics_rate': float(max(1000, rate)), 'hold_time': -1.0,
-           'initial_state': [0.0, math.radians(2.0), 0.0, 0.0]}
-    return [NodeProcess('balbot_sim.sim_node', params=sim, params_file=PARAMS_FILE),
-            NodeProcess('balbot_estimator.kalman_node', params_file=PARAMS_FILE),
-            NodeProcess('balbot_controller.lqr_node', params={'autostart': True}, params_file=PARAMS_FILE)]
+    def scheduling(node):
+        # Scoped to the node: a bare `-p realtime_priority:=0` lands in "/**", which the robot file's
+        # "/**/<node>" entry overrides (rclpy applies the matching entries in order, the file's first).
+        return {} if realtime else {f'{node}:realtime_priority': 0}
+
+    sim = {'rate': float(rate), 'physics_rate': float(max(1000, rate)),
+           'initial_state': [0.0, math.radians(2.0), 0.0, 0.0], **scheduling('sim_node')}
+    return {'sim_node': NodeProcess('balbot_sim.sim_node', params=sim, params_file=PARAMS_FILE),
+            'kalman_node': NodeProcess('balbot_estimator.kalman_node', params=scheduling('kalman_node'),
+                                       params_file=PARAMS_FILE),
+            'lqr_node': NodeProcess('balbot_controller.lqr_node', params={'autostart': True, **scheduling('lqr_node')},
+                                    params_file=PARAMS_FILE)}
+
+
+def start_main_job(rate, realtime=True, scratch=None, **_):
+    """``./balbot twin``'s graph: the twin's loop plus the recorder, started first as twin_demo does."""
+    from balbot_sim.processes import NodeProcess
+
+    recorder = NodeProcess('balbot_analysis.recorder_node', params={'output': str(Path(scratch) / 'bag')},
+                           params_file=PARAMS_FILE)
+    return {**start_twin(rate, realtime), 'recorder': recorder}
 
 
 GRAPHS = {
-    'relays': {'start': start_relays, 'first': 'relay/imu', 'last': 'relay/end'},
-    'relays_events': {'start': lambda rate: start_relays(rate, 'events'), 'first': 'relay/imu', 'last': 'relay/end'},
-    'balbot': {'start': start_twin, 'first': 'imu/data_raw', 'last': 'wheel_torque'},
+    'relays': {'start': start_relays, 'first': 'relay/imu', 'last': 'relay/end', 'twin': False},
+    'relays_events': {'start': lambda rate, **_: start_relays(rate, 'events'), 'first': 'relay/imu',
+                      'last': 'relay/end', 'twin': False},
+    'balbot': {'start': start_twin, 'first': interface.TOPIC_IMU_RAW, 'last': interface.TOPIC_WHEEL_TORQUE,
+               'twin': True},
+    'main_job': {'start': start_main_job, 'first': interface.TOPIC_IMU_RAW, 'last': interface.TOPIC_WHEEL_TORQUE,
+                 'twin': True, 'watch': {interface.TOPIC_IMU_FILTERED: 'Imu', interface.TOPIC_SIM_STATE: 'JointState'}},
 }
-FLOORS = ('relays', 'relays_events')  # the balbot graph's p99 is reported as a ratio to each
+TWINS = tuple(graph for graph, spec in GRAPHS.items() if spec['twin'])
+# Each twin graph's p99 over each floor's, the headline (issue 14) first.
+FLOORS = {'p99_ratio_to_events_floor': 'relays_events', 'p99_ratio_to_default_floor': 'relays'}
 
 
-def twin_chain_running(probe):
-    """The whole chain runs: the estimator publishes states, the controller answers them, the twin hears it.
+def message_type(name):
+    import sensor_msgs.msg
 
-    The twin's 'fresh' command alone is not enough: lqr_node's watchdog sends zero torque before the
-    first state, and a twin released then falls (twin_demo's Operator waits the same way).
+    return getattr(sensor_msgs.msg, name)
+
+
+def wait_for_relays(probe, processes):
+    """Until ``RELAYS_RUNNING`` messages came back around the relay chain."""
+    from balbot_node.client import wait_until
+
+    dead = []
+
+    def running_or_dead():
+        dead[:] = [p for p in processes if not p.alive()]
+        return bool(dead) or probe.counts['last'] >= RELAYS_RUNNING
+
+    logs = ', '.join(str(p.log_path) for p in processes)
+    try:
+        wait_until(running_or_dead, STARTUP_TIMEOUT,
+                   lambda: f'relay chain did not run: {probe.counts["last"]} of {RELAYS_RUNNING} on relay/end')
+    except TimeoutError as error:
+        raise NotReadyError(f'{error}; node logs: {logs}') from None
+    if dead:
+        raise NotReadyError(f'relay node exited: {", ".join(str(p.log_path) for p in dead)}')
+
+
+def wait_for_loop(client, processes):
+    """Until the controller is in the loop (the readiness contract), then stop listening.
+
+    :raises NotReadyError: naming the missing link, after ``STARTUP_TIMEOUT``.
     """
-    diagnostics = probe.diagnostics
-    return (int(diagnostics.get('balbot_estimator', {}).get('states_published', 0)) >= 100
-            and int(diagnostics.get('balbot_controller', {}).get('outputs', 0)) >= 100
-            and diagnostics.get('balbot_sim', {}).get('command') == 'fresh')
+    from balbot_node.readiness import ReadinessMonitor
+
+    monitor = ReadinessMonitor(client)
+    try:
+        monitor.wait(STARTUP_TIMEOUT, processes)
+    finally:
+        monitor.close()  # its state and torque subscriptions must not load the measured window
 
 
-def wait_until_running(probe, processes, graph):
-    deadline = time.monotonic() + STARTUP_TIMEOUT
-    while probe.counts['last'] < 200 or (graph == 'balbot' and not twin_chain_running(probe)):
-        if time.monotonic() > deadline or not all(p.alive() for p in processes):
-            raise RuntimeError(f'{graph} chain did not run; logs: ' + ', '.join(str(p.log_path) for p in processes))
-        time.sleep(0.1)
+def release(client):
+    response = client.trigger(interface.SERVICE_SIM_RELEASE)
+    if not response.success:
+        raise GraphError(f'{interface.SERVICE_SIM_RELEASE} refused: {response.message}')
 
 
 def cpu_seconds(pid):
@@ -212,48 +320,96 @@ def steal_seconds():
     return int(fields[8]) / os.sysconf('SC_CLK_TCK')
 
 
-def run_graph(graph, rate, duration, held=False):
+def run_graph(graph, rate, duration, held=False, realtime=True):
     """Start a graph, wait until it runs, record ``duration`` s; returns the round's records."""
-    from sensor_msgs.msg import Imu, JointState
-
     spec = GRAPHS[graph]
-    probe = LoopProbe(spec['first'], Imu, spec['last'], JointState if graph == 'balbot' else Imu)
+    watch = {topic: message_type(kind) for topic, kind in spec.get('watch', {}).items()}
+    probe = LoopProbe(spec['first'], message_type('Imu'), spec['last'],
+                      message_type('JointState' if spec['twin'] else 'Imu'), watch)
+    client = diagnostics = None
     load = os.getloadavg()[0]
-    processes = spec['start'](rate)
+    scratch = tempfile.TemporaryDirectory(prefix='bench_loop_')
+    processes = {}
     try:
-        wait_until_running(probe, processes, graph)
-        if graph == 'balbot' and not held:
-            probe.call_trigger('sim/release')
+        if spec['twin']:
+            from balbot_node.client import GraphClient
+
+            client = GraphClient('bench_loop_operator')
+            diagnostics = Diagnostics(client)
+        processes = spec['start'](rate, realtime=realtime, scratch=scratch.name)
+        if spec['twin']:
+            wait_for_loop(client, list(processes.values()))
+            if not held:
+                release(client)
+        else:
+            wait_for_relays(probe, list(processes.values()))
         time.sleep(WARMUP)
-        cpu_before = [cpu_seconds(p.process.pid) for p in processes]
+        latency_samples_before = diagnostics.values(interface.HARDWARE_CONTROLLER).get(
+            interface.KEY_LATENCY_SAMPLES) if diagnostics else None
+        cpu_before = {name: cpu_seconds(p.process.pid) for name, p in processes.items()}
         steal_before = steal_seconds()
         probe.recording.update(first=True, last=True)
         time.sleep(duration)
         probe.recording['first'] = False
-        cpu = [cpu_seconds(p.process.pid) - before for p, before in zip(processes, cpu_before, strict=True)]
+        cpu = {name: cpu_seconds(p.process.pid) - before for (name, p), before
+               in zip(processes.items(), cpu_before.values(), strict=True)}
         steal = steal_seconds() - steal_before
+        window_end = time.monotonic()
         time.sleep(DRAIN)
         probe.recording['last'] = False
-        return {'first': list(probe.samples['first']), 'last': list(probe.samples['last']),
-                'cpu_share': {p.module if graph == 'balbot' else f'relay_{i}': c / duration
-                              for i, (p, c) in enumerate(zip(processes, cpu, strict=True))},
-                'twin': twin_report(probe.diagnostics) if graph == 'balbot' else None,
-                'load_average_before': round(load, 2), 'steal_s': round(steal, 2)}
+        record = {'first': list(probe.samples['first']), 'last': list(probe.samples['last']), 'cpu_s': cpu,
+                  'watched': dict(probe.watched), 'load_average_before': round(load, 2), 'steal_s': round(steal, 2)}
+        if diagnostics is not None:
+            fresh = diagnostics.wait_newer(window_end, LOOP_NODES, DIAGNOSTICS_WAIT)
+            reported = diagnostics.snapshot()
+            record.update(twin=twin_report(reported),
+                          controller_latency=controller_latency(reported.get(interface.HARDWARE_CONTROLLER, {}),
+                                                                latency_samples_before, fresh),
+                          realtime={node: reported.get(hardware, {}).get(interface.KEY_REALTIME)
+                                    for hardware, node in LOOP_NODES.items()})
+        return record
     finally:
-        for process in processes:
-            process.stop()
+        for name, process in processes.items():
+            if name != 'recorder':
+                process.stop()
+        if 'recorder' in processes:
+            processes['recorder'].stop()  # last, as twin_demo does: it closes the bag
+        if client is not None:
+            client.close()
         probe.close()
+        scratch.cleanup()
 
 
 def twin_report(diagnostics):
     """What the nodes said about the run in their last diagnostics."""
-    keep = {'balbot_sim': ('fallen', 'held', 'command', 'samples_missed'),
-            'balbot_controller': ('saturated_share', 'outputs'), 'balbot_estimator': ('states_published',)}
+    keep = {interface.HARDWARE_SIM: ('fallen', 'held', 'command', 'samples_missed'),
+            interface.HARDWARE_CONTROLLER: ('saturated_share', 'outputs'),
+            interface.HARDWARE_ESTIMATOR: ('states_published',)}
     report = {}
     for hardware, keys in keep.items():
         values = diagnostics.get(hardware, {})
         report[hardware] = {k: v for k, v in values.items() if k in keys or k.startswith('rejected_')}
+    if RECORDER_HARDWARE in diagnostics:
+        report['recorder'] = dict(diagnostics[RECORDER_HARDWARE])
     return report
+
+
+def controller_latency(values, samples_before, fresh):
+    """lqr_node's own sensor-to-torque latency [ms], cumulative since it started (module docstring)."""
+
+    def number(key, scale=1e3):
+        try:
+            value = float(values[key])
+        except (KeyError, ValueError):
+            return None
+        return round(value * scale, 4) if math.isfinite(value) else None
+
+    samples = number(interface.KEY_LATENCY_SAMPLES, 1)
+    return {'latency_p50_ms': number(interface.KEY_LATENCY_P50), 'latency_p99_ms': number(interface.KEY_LATENCY_P99),
+            'latency_max_ms': number(interface.KEY_LATENCY_MAX),
+            'latency_samples': None if samples is None else int(samples),
+            'latency_samples_before_window': None if samples_before is None else int(float(samples_before)),
+            'reported_after_window': fresh}
 
 
 def sequence_gaps(sequences):
@@ -293,6 +449,7 @@ def analyse_round(first, last, rate):
     return {
         'to_torque': to_torque, 'round_trip': round_trip,
         'samples': len(first),
+        'samples_sent': max(published) - min(published) + 1 if published else 0,
         'lost_samples': lost,
         'probe_missed_first': sequence_gaps(published) if published else 0,
         'probe_missed_last': sequence_gaps([sample[3] for sample in last]) if last else 0,
@@ -303,8 +460,12 @@ def analyse_round(first, last, rate):
     }
 
 
-COUNTS = ('samples', 'lost_samples', 'probe_missed_first', 'probe_missed_last', 'last_without_first',
+COUNTS = ('samples', 'samples_sent', 'lost_samples', 'probe_missed_first', 'probe_missed_last', 'last_without_first',
           'sensor_ticks_skipped', 'duplicate_sensor_stamps')
+
+
+def us_per_sample(cpu_s, samples):
+    return {name: round(seconds / samples * 1e6, 2) if samples else None for name, seconds in cpu_s.items()}
 
 
 def summarize(rounds, rate, duration):
@@ -313,68 +474,123 @@ def summarize(rounds, rate, duration):
     to_torque = [value for a in analysed for value in a['to_torque']]
     round_trip = [value for a in analysed for value in a['round_trip']]
     summary = {key: sum(a[key] for a in analysed) for key in COUNTS}
+    names = list(rounds[0]['cpu_s'])
+    cpu_total = {name: sum(r['cpu_s'][name] for r in rounds) for name in names}
+    per_sample = us_per_sample(cpu_total, summary['samples_sent'])
     summary.update(
         sensor_rate_hz=round(summary['samples'] / (duration * len(rounds)), 1),
         sensor_to_torque_ms=percentiles_ms(to_torque),
         round_trip_ms=percentiles_ms(round_trip),
         lost_share=round(summary['lost_samples'] / summary['samples'], 5) if summary['samples'] else None,
-        cpu_share={name: round(float(np.mean([r['cpu_share'][name] for r in rounds])), 3)
-                   for name in rounds[0]['cpu_share']},
-        rounds=[{'load_average_before': r['load_average_before'], 'steal_s': r['steal_s'],
+        cpu_share={name: round(cpu_total[name] / (duration * len(rounds)), 3) for name in names},
+        cpu_us_per_sample=per_sample,
+        cpu_us_per_sample_total=(round(sum(cpu_total.values()) / summary['samples_sent'] * 1e6, 2)
+                                 if summary['samples_sent'] else None),
+    )
+    if {'relay_a', 'relay_b'} <= per_sample.keys() and per_sample['relay_a'] is not None:
+        summary['cpu_us_per_hop'] = round((per_sample['relay_a'] + per_sample['relay_b']) / 2, 2)
+    if rounds[0]['watched']:
+        summary['watched_rate_hz'] = {topic: round(sum(r['watched'][topic] for r in rounds) / (duration * len(rounds)),
+                                                   1) for topic in rounds[0]['watched']}
+    summary['rounds'] = []
+    for r, a in zip(rounds, analysed, strict=True):
+        entry = {'load_average_before': r['load_average_before'], 'steal_s': r['steal_s'],
                  'round_trip_p99_ms': percentiles_ms(a['round_trip'])['p99'],
                  'round_trip_max_ms': percentiles_ms(a['round_trip'])['max'],
-                 'sensor_to_torque_p99_ms': percentiles_ms(a['to_torque'])['p99'], 'lost_samples': a['lost_samples']}
-                for r, a in zip(rounds, analysed, strict=True)],
-    )
-    if rounds[0]['twin'] is not None:
+                 'sensor_to_torque_p99_ms': percentiles_ms(a['to_torque'])['p99'], 'lost_samples': a['lost_samples'],
+                 'cpu_us_per_sample': us_per_sample(r['cpu_s'], a['samples_sent'])}
+        if r['watched']:
+            entry['watched'] = r['watched']
+        for key in ('controller_latency', 'realtime'):
+            if key in r:
+                entry[key] = r[key]
+        summary['rounds'].append(entry)
+    if 'twin' in rounds[0]:
         summary['twin'] = [r['twin'] for r in rounds]
     return summary
 
 
-def ratio(balbot, relays, key, stat):
-    floor, value = relays[key][stat], balbot[key][stat]
-    return round(value / floor, 3) if floor and value is not None else None
+def ratio(graph, floor, key):
+    floor_p99, value = floor[key]['p99'], graph[key]['p99']
+    return round(value / floor_p99, 3) if floor_p99 and value is not None else None
 
 
 def add_ratios(row):
-    """balbot's p99 over each floor's measured in the same run, ``p99_ratio_round_trip[_events]``."""
-    for floor in FLOORS:
-        if {floor, 'balbot'} <= row.keys():
-            suffix = '' if floor == 'relays' else '_events'
-            row[f'p99_ratio_round_trip{suffix}'] = ratio(row['balbot'], row[floor], 'round_trip_ms', 'p99')
-            row[f'p99_ratio_sensor_to_torque{suffix}'] = ratio(row['balbot'], row[floor], 'sensor_to_torque_ms', 'p99')
+    """Each twin graph's p99 over each floor's measured in the same run, first in its summary (FLOORS)."""
+    for graph in TWINS:
+        if graph not in row:
+            continue
+        ratios = {name: {'round_trip': ratio(row[graph], row[floor], 'round_trip_ms'),
+                         'sensor_to_torque': ratio(row[graph], row[floor], 'sensor_to_torque_ms')}
+                  for name, floor in FLOORS.items() if floor in row}
+        row[graph] = {**ratios, **row[graph]}
 
 
-def ratio_text(row):
-    return ' / '.join(f'{row[key]:.2f}' if key in row else '-'
-                      for key in ('p99_ratio_round_trip', 'p99_ratio_round_trip_events'))
+def headline(results):
+    """{rate: {twin graph: p99 round trip / relays_events p99 round trip}}."""
+    return {rate: {graph: row[graph]['p99_ratio_to_events_floor']['round_trip']
+                   for graph in TWINS if 'p99_ratio_to_events_floor' in row.get(graph, {})}
+            for rate, row in results.items()}
+
+
+def ratio_text(summary, name):
+    value = summary.get(name, {}).get('round_trip')
+    return f'{value:.2f}' if value is not None else '-'
 
 
 def print_table(results):
     print(f'{"rate":>5} {"graph":>13} {"to torque p50/p99/max ms":>26} {"round trip p50/p99/max ms":>27} '
-          f'{"lost":>5} {"skipped":>7} {"p99 ratio (default/events floor)":>33} {"twin":>5}')
+          f'{"lost":>5} {"skipped":>7} {"p99 ratio to events floor":>25} {"to default floor":>16} {"twin":>5}')
     for rate, row in results.items():
         for graph in (g for g in GRAPHS if g in row):
             r = row[graph]
             t, rt = r['sensor_to_torque_ms'], r['round_trip_ms']
-            ratios = ratio_text(row) if graph == 'balbot' else ''
-            twins = [report.get('balbot_sim', {}) for report in r.get('twin', [])]
+            twin = graph in TWINS
+            twins = [report.get(interface.HARDWARE_SIM, {}) for report in r.get('twin', [])]
             twin_text = ('fell' if any(t.get('fallen') == 'True' for t in twins) else 'up') if twins else ''
-            print(f'{rate:>5} {graph:>13} {t["p50"]:>8.3f}/{t["p99"]:.3f}/{t["max"]:.3f} '
-                  f'{rt["p50"]:>10.3f}/{rt["p99"]:.3f}/{rt["max"]:.3f} {r["lost_samples"]:>5} '
-                  f'{r["sensor_ticks_skipped"]:>7} {ratios:>33} {twin_text:>5}')
+            print(f'{rate:>5} {graph:>13} {fmt(t["p50"]):>8}/{fmt(t["p99"])}/{fmt(t["max"])} '
+                  f'{fmt(rt["p50"]):>10}/{fmt(rt["p99"])}/{fmt(rt["max"])} {r["lost_samples"]:>5} '
+                  f'{r["sensor_ticks_skipped"]:>7} '
+                  f'{ratio_text(r, "p99_ratio_to_events_floor") if twin else "":>25} '
+                  f'{ratio_text(r, "p99_ratio_to_default_floor") if twin else "":>16} {twin_text:>5}')
+    print('(p99 ratios: round trip over the floor\'s in the same run; the headline is to the events floor)')
+    print(f'\n{"rate":>5} {"graph":>13}  CPU µs per sample sent, per process | total | relay µs per hop')
+    for rate, row in results.items():
+        for graph in (g for g in GRAPHS if g in row):
+            r = row[graph]
+            nodes = '  '.join(f'{name} {fmt(value, 1)}' for name, value in r['cpu_us_per_sample'].items())
+            hop = f' | hop {fmt(r["cpu_us_per_hop"], 1)}' if 'cpu_us_per_hop' in r else ''
+            print(f'{rate:>5} {graph:>13}  {nodes} | total {fmt(r["cpu_us_per_sample_total"], 1)}{hop}')
+    twin_rows = [(rate, graph, index, entry) for rate, row in results.items() for graph in TWINS if graph in row
+                 for index, entry in enumerate(row[graph]['rounds'])]
+    if twin_rows:
+        print(f'\n{"rate":>5} {"graph":>13} {"round":>5}  lqr_node latency p50/p99/max ms (samples; before window), '
+              'since its start | realtime sim_node / kalman_node / lqr_node')
+        for rate, graph, index, entry in twin_rows:
+            latency = entry.get('controller_latency', {})
+            realtime = ' / '.join(str(entry.get('realtime', {}).get(node)) for node in LOOP_NODES.values())
+            print(f'{rate:>5} {graph:>13} {index + 1:>5}  {fmt(latency.get("latency_p50_ms"))}/'
+                  f'{fmt(latency.get("latency_p99_ms"))}/{fmt(latency.get("latency_max_ms"))} '
+                  f'({latency.get("latency_samples")}; {latency.get("latency_samples_before_window")}) | {realtime}')
+
+
+def fmt(value, digits=3):
+    return '-' if value is None else f'{value:.{digits}f}'
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--rates', type=float, nargs='+', default=[200, 500, 1000], help='sensor rates [Hz]')
     parser.add_argument('--duration', type=float, default=20.0, help='seconds measured per graph, rate and round')
-    parser.add_argument('--rounds', type=int, default=2, help='rounds per rate, relays and balbot alternating')
+    parser.add_argument('--rounds', type=int, default=2, help='rounds per rate, the graphs alternating')
     parser.add_argument('--graphs', nargs='+', default=list(GRAPHS), choices=list(GRAPHS))
     parser.add_argument('--out', type=Path, default=Path(__file__).parent / 'results' / 'loop.json')
     parser.add_argument('--dump', type=Path, help='also save the raw probe records (.npz) here')
     parser.add_argument('--held', action='store_true',
                         help='keep the twin held (no dynamics): the controller still answers every sample')
+    parser.add_argument('--realtime', choices=('on', 'off'), default='on',
+                        help='off starts sim_node, kalman_node and lqr_node with realtime_priority 0 '
+                             '(default on: config/balbot.yaml\'s SCHED_FIFO priorities)')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -389,11 +605,11 @@ def main(argv=None):
     try:
         for rate in args.rates:
             rounds = {graph: [] for graph in args.graphs}
-            for index in range(args.rounds):  # alternate, so a disturbance hits both graphs alike
+            for index in range(args.rounds):  # alternate, so a disturbance hits all graphs alike
                 for graph in args.graphs:
                     print(f'[bench_loop] {graph} at {rate:g} Hz for {args.duration:g} s, round {index + 1} '
                           f'(load {os.getloadavg()[0]:.2f})', flush=True)
-                    rounds[graph].append(run_graph(graph, rate, args.duration, args.held))
+                    rounds[graph].append(run_graph(graph, rate, args.duration, args.held, args.realtime == 'on'))
                     if args.dump is not None:
                         args.dump.mkdir(parents=True, exist_ok=True)
                         np.savez(args.dump / f'{graph}_{rate:g}_{index}.npz',
@@ -402,6 +618,8 @@ def main(argv=None):
             row = {graph: summarize(rounds[graph], rate, args.duration) for graph in args.graphs}
             add_ratios(row)
             results[f'{rate:g}'] = row
+    except (NotReadyError, GraphError) as error:  # NotReadyError names the missing link
+        raise SystemExit(f'[bench_loop] {error}') from None
     finally:
         rclpy.try_shutdown()
     stalls = {'before': stalls_before, 'after': sleep_overshoot(STALL_PROBE)}
@@ -409,6 +627,11 @@ def main(argv=None):
                 'load_average_1min': {'before': load_before, 'after': os.getloadavg()[0]},
                 'duration_s': args.duration, 'rounds': args.rounds,
                 'twin': 'held' if args.held else 'released, balancing',
+                'realtime': args.realtime,
+                'headline': {'definition': 'p99 round trip of the graph / p99 round trip of relays_events in the '
+                                           'same run (p99_ratio_to_events_floor; p99_ratio_to_default_floor is '
+                                           'the same over the default-executor relays)',
+                             'p99_ratio_to_events_floor': headline(results)},
                 'results': results}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(document, indent=2) + '\n')
