@@ -10,6 +10,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
   <exec_depend>python-control-pip</exec_depend>
   <!-- Only balbot_model.health.to_diagnostic_status uses it, lazily. -->
   <exec_depend>diagnostic_msgs</exec_depend>

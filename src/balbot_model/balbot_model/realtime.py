@@ -12,6 +12,11 @@ real-time guidance ("Understanding real-time programming", ros2_control's
   DDS threads that deliver samples exist already when a node can read its
   parameters, so they are switched too), and with ``lock_memory``
   ``mlockall(MCL_CURRENT | MCL_FUTURE)``;
+- BLAS runs single-threaded in such a process (threadpoolctl): OpenBLAS
+  worker threads spin while they wait for work, and at FIFO priority two
+  spinning workers on two cores starve the node's own thread for good (a
+  run-time LQR redesign hung lqr_node that way). The loop's matrices are
+  2×2 to 4×4: threads buy nothing there;
 - it never raises: without the privilege (an ordinary user with no
   ``rtprio`` limit) the node runs on as before and reports why.
 
@@ -26,6 +31,8 @@ import ctypes
 import ctypes.util
 import os
 from dataclasses import dataclass
+
+import threadpoolctl
 
 __all__ = ['RealtimeResult', 'request_realtime']
 
@@ -53,6 +60,7 @@ def request_realtime(priority, lock_memory=True):
     """
     if priority <= 0:
         return RealtimeResult('SCHED_OTHER', False, 'not requested (realtime_priority 0)')
+    threadpoolctl.threadpool_limits(limits=1)  # before any thread turns FIFO: see the module docstring
     problems = []
     scheduling = 'SCHED_OTHER'
     try:

@@ -1,0 +1,38 @@
+"""balbot_model.realtime in a child process (so the test process itself keeps its scheduling)."""
+
+import json
+import subprocess
+import sys
+
+CHILD = """
+import json, os, threading, threadpoolctl, numpy
+from balbot_model.realtime import request_realtime
+worker = threading.Thread(target=threading.Event().wait, args=(5,), daemon=True)
+worker.start()  # a thread that exists before the request, as the DDS threads do
+result = request_realtime({priority}, lock_memory=False)
+policies = [os.sched_getscheduler(int(t)) for t in os.listdir('/proc/self/task')]
+print(json.dumps({{'scheduling': result.scheduling, 'granted': result.granted, 'detail': result.detail,
+                   'fifo_threads': policies.count(os.SCHED_FIFO), 'threads': len(policies),
+                   'blas_threads': [i['num_threads'] for i in threadpoolctl.threadpool_info()]}}))
+"""
+
+
+def child(priority):
+    output = subprocess.run([sys.executable, '-c', CHILD.format(priority=priority)], capture_output=True, text=True,
+                            timeout=60, check=True).stdout
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def test_fifo_for_every_thread_and_single_threaded_blas_or_a_reason():
+    result = child(10)
+    assert result['blas_threads'] and set(result['blas_threads']) == {1}  # spinning BLAS workers would starve us
+    if result['granted']:
+        assert result['scheduling'] == 'SCHED_FIFO 10' and result['detail'] == ''
+        assert result['fifo_threads'] == result['threads'] >= 2
+    else:  # no privilege here: it says why and leaves the scheduling alone
+        assert 'refused' in result['detail'] and result['fifo_threads'] == 0
+
+
+def test_priority_zero_asks_for_nothing():
+    result = child(0)
+    assert result['scheduling'] == 'SCHED_OTHER' and not result['granted'] and result['fifo_threads'] == 0
