@@ -71,7 +71,9 @@ def test_garbage_partial_missing_lines_and_jumps_are_rejected_and_counted(nodes,
     encoders = board(counts=(1000, 1000), rates=(500.0, 500.0))
     probe.subscribe('joint_states', JointState)
     watch_diagnostics(probe)
-    node = nodes(NODE, name=NAME, params={'port': encoders.link, **FAST})
+    # A long reply timeout: only the injected drops may count as missing lines, not a test process (where the
+    # emulator runs) stalled by a busy machine for more than FAST's 15 ms.
+    node = nodes(NODE, name=NAME, params={'port': encoders.link, **FAST, 'rate': 10.0, 'reply_timeout': 0.09})
     probe.wait_for('joint_states', count=5)
     for fault, replies in (('garbage', 3), ('partial', 2), ('drop', 2), ('jump', 1)):
         encoders.inject(fault, replies)
@@ -90,7 +92,7 @@ def test_garbage_partial_missing_lines_and_jumps_are_rejected_and_counted(nodes,
     assert level(status) == 1  # rejections are a warning, not a fault
     messages = joint_messages(probe)
     steps = [abs(b.position[0] - a.position[0]) for a, b in zip(messages, messages[1:], strict=False)]
-    assert max(steps) < 0.3  # 0.67 rad/s for 9 intervals at most; the jumped reading would be 1348 rad
+    assert max(steps) < 1.0  # 0.67 rad/s for 9 intervals of 0.1 s at most; the jumped reading would be 1348 rad
     assert max(abs(m.velocity[0]) for m in messages) < 2.0
     assert node.alive()
 

@@ -184,8 +184,8 @@ def test_recovers_after_the_port_is_closed_and_reopened(nodes, probe, qik_emulat
     assert 'motors treated as stopped' in status.message  # 'lost ...', then 'cannot open ...' while away
     assert f'lost {emulator.link} at 38400 baud' in node.output()
     time.sleep(0.5)
+    plugged = time.monotonic()  # before plug(): the node may reconnect and brake before this line runs again
     emulator.plug()
-    plugged = time.monotonic()
     wait_until(lambda: any(s != 0 for _, _, s in emulator.motor_packets(since=plugged)), what='driving after replug')
     assert any(p.command == 0x81 and p.time >= plugged for p in emulator.packets)  # handshake again
     first = min(t for t, _, s in emulator.motor_packets(since=plugged))

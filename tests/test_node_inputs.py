@@ -100,8 +100,12 @@ def test_lqr_node_redesigns_k_at_run_time_and_refuses_bad_weights(nodes, probe):
 
     refused = set_parameter(probe, 'lqr_node', 'state_weights', [1.0, -1.0, 1.0, 1.0])
     assert not refused.successful and '>= 0' in refused.reason
-    refused = set_parameter(probe, 'lqr_node', 'input_weight', 0.0)
-    assert not refused.successful and '> 0' in refused.reason
+    refused = set_parameter(probe, 'lqr_node', 'input_weight', 0.0)  # outside its declared range
+    assert not refused.successful and 'out of range' in refused.reason
+    refused = set_parameter(probe, 'lqr_node', 'max_torque', math.inf)  # beyond the drive's stall torque
+    assert not refused.successful and 'out of range' in refused.reason
+    refused = set_parameter(probe, 'lqr_node', 'fall_angle', 100.0)  # beyond 90 deg: no fall latch at all
+    assert not refused.successful and 'out of range' in refused.reason
 
     accepted = set_parameter(probe, 'lqr_node', 'state_weights', [1.0, 1.0, 1.0, 1.0])
     assert accepted.successful
