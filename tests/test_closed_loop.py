@@ -137,7 +137,7 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
     magnitudes = [torque / held for _, torque in after]
     assert all(0.0 <= m <= 1.0 for m in magnitudes), 'the bridge changed sign or grew'
     assert all(a >= b for a, b in zip(magnitudes, magnitudes[1:], strict=False)), 'the bridge is not monotonic'
-    assert any(0.0 < m < 1.0 for m in magnitudes), 'no ramp: the torque was cut, not ramped'
+    assert any(0.0 < m < 1.0 for m in magnitudes), f'no ramp: the torque was cut, not ramped: {after[:14]}'
     assert max(age for age, _ in after) > 0.2, 'the bridge stopped sending'
 
 
