@@ -142,20 +142,22 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
 
 
 @pytest.mark.parametrize('stop_signal', [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize('module', ['balbot_sim.sim_node', 'balbot_estimator.kalman_node',
-                                    'balbot_controller.lqr_node'])
-def test_nodes_stop_cleanly_on_a_signal(nodes, probe, module, stop_signal):
-    name = module.rsplit('.', 1)[-1] + '_stop'
-    process = nodes(module, name=name)
-    deadline = time.monotonic() + 30.0
-    while name not in probe.node.get_node_names() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(0.5)  # past start-up, spinning
-    assert process.alive()
-    started = time.monotonic()
-    assert process.stop(stop_signal) == 0
-    assert time.monotonic() - started < 2.0
-    output = process.output()
-    # FATAL is how EventsExecutor logs an exception escaping a callback: a signal must end the spin
-    # between callbacks, not raise inside one.
-    assert 'Traceback' not in output and 'FATAL' not in output and 'Exception in' not in output
+def test_nodes_stop_cleanly_on_a_signal(nodes, probe, stop_signal):
+    probe.subscribe('diagnostics', DiagnosticArray, qos=50)
+    modules = ['balbot_sim.sim_node', 'balbot_estimator.kalman_node', 'balbot_controller.lqr_node']
+    started = {module.rsplit('.', 1)[-1] + '_stop': nodes(module, name=module.rsplit('.', 1)[-1] + '_stop')
+               for module in modules}
+
+    def reporting():  # a node publishes diagnostics from its timer: it is past start-up and spinning
+        return {status.name.split(':')[0] for _, array in probe.received('diagnostics') for status in array.status}
+
+    wait_until(lambda: set(started) <= reporting(), 60.0, lambda: f'diagnostics from {set(started) - reporting()}')
+    for name, process in started.items():
+        assert process.alive(), name
+        begun = time.monotonic()
+        assert process.stop(stop_signal) == 0, process.output()
+        assert time.monotonic() - begun < 2.0, f'{name} took {time.monotonic() - begun:.1f} s to stop'
+        output = process.output()
+        # FATAL is how EventsExecutor logs an exception escaping a callback: a signal must end the spin
+        # between callbacks, not raise inside one.
+        assert 'Traceback' not in output and 'FATAL' not in output and 'Exception in' not in output, output

@@ -6,8 +6,9 @@ import subprocess
 import time
 from pathlib import Path
 
-import pytest
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+from balbot_node.client import wait_until
 
 STREAMS = ['imu/data_raw', 'joint_states', 'state', 'wheel_torque', 'sim/state', 'imu/data']
 
@@ -26,7 +27,7 @@ def endpoints(probe, topic, timeout=30.0):
 
 
 def test_every_stream_has_compatible_sensor_data_qos(nodes, probe):
-    nodes('balbot_sim.sim_node', params={'hold_time': -1.0})
+    nodes('balbot_sim.sim_node')
     nodes('balbot_estimator.kalman_node')
     nodes('balbot_controller.lqr_node')
     for topic in STREAMS:
@@ -36,20 +37,31 @@ def test_every_stream_has_compatible_sensor_data_qos(nodes, probe):
             assert endpoint.qos_profile.durability == DurabilityPolicy.VOLATILE, (topic, endpoint.node_name)
 
 
-@pytest.mark.parametrize(('package', 'executable'), [('balbot_sim', 'sim_node'), ('balbot_estimator', 'kalman_node'),
-                                                     ('balbot_controller', 'lqr_node')])
-def test_installed_script_runs_where_ros2_run_looks(package, executable, tmp_path, probe):
+SCRIPTS = [('balbot_sim', 'sim_node'), ('balbot_estimator', 'kalman_node'), ('balbot_controller', 'lqr_node')]
+
+
+def test_installed_scripts_run_where_ros2_run_looks(tmp_path, probe):
+    """The three loop nodes from the scripts colcon installs, started together; each stops on SIGTERM."""
     prefix = Path(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0]).parent
-    script = prefix / package / 'lib' / package / executable
-    assert script.is_file(), f'ros2 run looks for {script}'
-    log = open(tmp_path / 'node.log', 'w')
-    process = subprocess.Popen([str(script), '--ros-args', '-r', f'__node:={executable}_script'], stdout=log,
-                               stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 30.0
-    while f'{executable}_script' not in probe.node.get_node_names() and time.monotonic() < deadline:
-        assert process.poll() is None, (tmp_path / 'node.log').read_text()
-        time.sleep(0.2)
-    time.sleep(0.5)  # past start-up, spinning
-    process.send_signal(signal.SIGTERM)
-    assert process.wait(10) == 0
-    assert 'Traceback' not in (tmp_path / 'node.log').read_text()
+    running = {}
+    try:
+        for package, executable in SCRIPTS:
+            script = prefix / package / 'lib' / package / executable
+            assert script.is_file(), f'ros2 run looks for {script}'
+            log = tmp_path / f'{executable}.log'
+            running[f'{executable}_script'] = (subprocess.Popen(
+                [str(script), '--ros-args', '-r', f'__node:={executable}_script'], stdout=log.open('w'),
+                stderr=subprocess.STDOUT), log)
+
+        def missing():
+            for process, log in running.values():
+                assert process.poll() is None, log.read_text()
+            return set(running) - set(probe.node_names())
+
+        wait_until(lambda: not missing(), 60.0, lambda: f'nodes {missing()} not discovered')
+    finally:
+        for process, _ in running.values():
+            process.send_signal(signal.SIGTERM)
+    for name, (process, log) in running.items():
+        assert process.wait(10) == 0, log.read_text()
+        assert 'Traceback' not in log.read_text(), name

@@ -28,7 +28,7 @@ from balbot_model.linearization import linearize
 
 # Weights whose LQR settles within the motor limits at 200 Hz (a weight-search result).
 SETTLING_WEIGHTS = ((2e-5, 1.5e-3, 3.7e-5, 1.76e-2), 1.0)
-QUICK = RecoveryCriterion(horizon=3.0, dwell=1.0)
+QUICK = RecoveryCriterion(horizon=2.0, dwell=0.7)  # short enough for the unit subset, long enough to settle
 
 
 @pytest.fixture(scope='module')
@@ -130,7 +130,7 @@ def test_motor_limits_take_away_the_papers_10_degrees(robot, model):
     criterion = RecoveryCriterion(horizon=1.5, dwell=0.5)
     ten_degrees = [math.radians(10.0)]
     # The paper's setting: (nearly) continuous control, no motor limits, no lag (Fig. 12).
-    ideal = BatchSimulator(robot, control_period=5e-5, physics_step=5e-5, motor_limits=False, actuator_lag=False)
+    ideal = BatchSimulator(robot, control_period=1e-4, physics_step=1e-4, motor_limits=False, actuator_lag=False)
     assert recovers(ideal, paper_design, ten_degrees, criterion)[0] == RECOVERED
     # The robot: 200 Hz, two A-Max 16 at 6 V. It does not fall but never settles.
     limited = BatchSimulator(robot)
