@@ -177,3 +177,48 @@ def test_short_accelerometer_transients_while_balancing_do_not_resync():
     assert estimator.resyncs == 0
     assert estimator.take_disagreement_max() < math.radians(10.0)
     assert abs(estimator.kalman.angle) < math.radians(2.0)
+
+
+def test_one_future_stamped_sample_is_rejected_and_locks_nothing_out():
+    estimator, health = make_estimator(calibration_samples=0)
+    rng = np.random.default_rng(5)
+    clock = 5000.0
+    states = []
+    for k in range(100):
+        stamp = clock + k * PERIOD
+        estimator.on_wheels(stamp, [0.0, 0.0], [0.0, 0.0], now=stamp)
+        if k == 50:  # one sample 1000 s ahead of the clock, as a hostile publisher sent it
+            estimator.on_imu(stamp + 1000.0, *still_imu(0.0, 0.0, rng), now=stamp)
+        states.append(estimator.on_imu(stamp, *still_imu(0.0, 0.0, rng), now=stamp))
+    assert health.rejected['imu_stamp_future'] == 1
+    assert all(state is not None for state in states[60:]), 'the real samples after it were locked out'
+    estimator.on_imu(clock - 10.0, *still_imu(0.0, 0.0, rng), now=clock + 0.5)
+    assert health.rejected['imu_stamp_stale'] == 1
+
+
+def test_a_stream_refused_as_out_of_order_is_resynchronised():
+    """A source restarted with an earlier clock, with the clock check off (a replay): it recovers."""
+    estimator, health = make_estimator(calibration_samples=0, max_clock_offset=0.0, resync_after=1.0)
+    states = feed(estimator, [100.0 + k * PERIOD for k in range(100)])
+    assert states[-1] is not None
+    restarted = [10.0 + k * PERIOD for k in range(400)]  # 2 s of samples, all older than the last one
+    rng = np.random.default_rng(6)
+    later = []
+    for k, stamp in enumerate(restarted):
+        now = 100.5 + k * PERIOD
+        estimator.on_wheels(stamp, [0.3, 0.3], [0.0, 0.0], now=now)
+        later.append(estimator.on_imu(stamp, *still_imu(0.0, 0.0, rng), now=now))
+    assert estimator.stream_resyncs == 2  # imu and wheels
+    assert health.rejected['imu_out_of_order'] == pytest.approx(200, abs=2)  # 1 s of them, then resync
+    assert all(state is not None for state in later[-150:])
+
+
+def test_implausible_wheel_rates_and_angle_jumps_are_rejected():
+    estimator, health = make_estimator(calibration_samples=0, max_wheel_rate=200.0)
+    feed(estimator, [k * PERIOD for k in range(50)], wheel=0.3)
+    estimator.on_wheels(50 * PERIOD, [1e6, 1e6], [1e6, 1e6])  # the fault-injection run's values
+    estimator.on_wheels(51 * PERIOD, [1e6, 1e6], [0.0, 0.0])  # a plausible rate, an impossible step
+    estimator.on_wheels(52 * PERIOD, [0.3 + 200.0 * 3 * PERIOD, 0.3], [0.0, 0.0])  # at the limit: fine
+    assert health.rejected['wheels_absurd_rate'] == 1
+    assert health.rejected['wheels_angle_jump'] == 1
+    assert estimator.wheel_angle == pytest.approx(0.3 + 200.0 * 3 * PERIOD / 2)

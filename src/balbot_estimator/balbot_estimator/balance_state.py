@@ -20,6 +20,19 @@ degrees, but only for milliseconds at a torque reversal: the low-pass keeps
 the disagreement to a few degrees (``tilt_disagreement_max`` in
 diagnostics), far below the default 0.5 rad (29°).
 
+Stamps: a sample stamped more than ``max_clock_offset`` from the node's
+clock (ahead or behind) is rejected: one sample stamped 1000 s ahead once
+became the newest stamp, and every real sample after it was "out of order"
+for good. A stream whose samples all arrive out of order for
+``resync_after`` seconds (a source restarted with an earlier clock) is
+re-synchronised: its last stamp is forgotten and counted
+(``stream_resyncs``), so it never stays mute.
+
+Wheels: a rate beyond ``max_wheel_rate`` (the drive's no-load speed with a
+margin) and an angle step larger than that rate allows since the last
+sample are rejected: the encoder driver has such a check, and the estimator
+does not trust its publisher to.
+
 Every rejected sample is counted in a :class:`~balbot_model.health.Health`
 under a named reason, and the estimator carries on. No state is produced
 while calibrating or while the wheel data are stale: the controller then
@@ -39,6 +52,7 @@ from balbot_estimator.gyro_calibration import GyroCalibrator
 
 MAX_RATE = math.radians(2000.0)  # the MPU-6050's widest range [rad/s]
 MIN_ACCEL, MAX_ACCEL = 0.1 * 9.81, 8.0 * 9.81  # a tilt needs gravity to be seen [m/s²]
+WHEEL_ANGLE_SLACK = 0.01  # rad beyond rate × dt a wheel step may take: quantisation, stamp jitter
 
 
 def all_finite(values):
@@ -81,10 +95,15 @@ class BalanceStateEstimator:
     :param wheel_rate_time_constant: low-pass on ψ̇ [s].
     :param resync_angle: low-passed |θ_acc − θ̂| beyond which θ restarts from θ_acc [rad]; 0 never.
     :param resync_time: time constant of that low-pass [s].
+    :param max_clock_offset: |stamp − clock| beyond which a sample is rejected [s]; 0 never (a replay
+        at another speed).
+    :param resync_after: a stream rejected as out of order this long is re-synchronised [s].
+    :param max_wheel_rate: largest plausible |wheel rate| [rad/s]; inf never.
     """
 
     def __init__(self, kalman, axes, health, calibration_samples=100, gyro_bias=0.0, max_sample_gap=0.25,
-                 wheel_timeout=0.1, wheel_rate_time_constant=0.02, resync_angle=0.5, resync_time=0.1):
+                 wheel_timeout=0.1, wheel_rate_time_constant=0.02, resync_angle=0.5, resync_time=0.1,
+                 max_clock_offset=0.5, resync_after=1.0, max_wheel_rate=math.inf):
         self.kalman = kalman
         self.axes = axes
         self.health = health
@@ -96,6 +115,11 @@ class BalanceStateEstimator:
         self.resync_angle = resync_angle
         self.resync_time = resync_time
         self.resyncs = 0
+        self.max_clock_offset = max_clock_offset
+        self.resync_after = resync_after
+        self.max_wheel_rate = max_wheel_rate
+        self.stream_resyncs = 0
+        self.refused_since = {}  # stream -> clock of the first of its current run of out-of-order samples
         self.disagreement_max = 0.0  # largest low-passed |θ_acc − θ̂| since the last read [rad]
         self.reset()
 
@@ -115,13 +139,22 @@ class BalanceStateEstimator:
     def calibrating(self):
         return self.calibrator is not None and not self.calibrator.done
 
-    def on_wheels(self, stamp, angles, rates):
-        """One encoder sample: relative wheel angles [rad] and rates [rad/s]."""
+    def on_wheels(self, stamp, angles, rates, now=None):
+        """One encoder sample: relative wheel angles [rad] and rates [rad/s]; ``now``: the node's clock [s]."""
         if not (all_finite(angles) and all_finite(rates) and math.isfinite(stamp)):
             self.health.reject('wheels_not_finite')
             return
-        if not self.accept_stamp(stamp, self.last_wheel_stamp, 'wheels'):
+        if max(abs(value) for value in rates) > self.max_wheel_rate:
+            self.health.reject('wheels_absurd_rate')
             return
+        if not self.accept_stamp(stamp, self.last_wheel_stamp, 'wheels', now):
+            return
+        angle = float(mean(angles))
+        if self.wheel_angle is not None:
+            allowed = self.max_wheel_rate * (stamp - self.last_wheel_stamp) + WHEEL_ANGLE_SLACK
+            if abs(angle - self.wheel_angle) > allowed:
+                self.health.reject('wheels_angle_jump')
+                return
         rate = float(mean(rates))
         if self.last_wheel_stamp is None:
             self.wheel_rate = rate
@@ -129,14 +162,14 @@ class BalanceStateEstimator:
             blend = 1.0 - math.exp(-(stamp - self.last_wheel_stamp) / self.wheel_rate_time_constant)
             self.wheel_rate += blend * (rate - self.wheel_rate)
         self.last_wheel_stamp = stamp
-        self.wheel_angle = float(mean(angles))
+        self.wheel_angle = angle
 
-    def on_imu(self, stamp, rate, accel):
-        """One IMU sample (gyro [rad/s], accelerometer [m/s²]); a state or None."""
+    def on_imu(self, stamp, rate, accel, now=None):
+        """One IMU sample (gyro [rad/s], accelerometer [m/s²]); a state or None. ``now``: the node's clock [s]."""
         rate, accel = np.asarray(rate, dtype=float), np.asarray(accel, dtype=float)
         if not self.plausible_imu(stamp, rate, accel):
             return None
-        if not self.accept_stamp(stamp, self.last_imu_stamp, 'imu'):
+        if not self.accept_stamp(stamp, self.last_imu_stamp, 'imu', now):
             return None
         tilt = self.axes.accel_tilt(accel)
         if self.calibrating:
@@ -218,8 +251,29 @@ class BalanceStateEstimator:
             return False
         return True
 
-    def accept_stamp(self, stamp, previous, source):
+    def accept_stamp(self, stamp, previous, source, now=None):
+        if now is not None and self.max_clock_offset > 0.0 and abs(stamp - now) > self.max_clock_offset:
+            self.health.reject(f'{source}_stamp_future' if stamp > now else f'{source}_stamp_stale')
+            return False
         if previous is None or stamp > previous:
+            self.refused_since.pop(source, None)
             return True
         self.health.reject(f'{source}_duplicate_stamp' if stamp == previous else f'{source}_out_of_order')
+        if now is not None:
+            first = self.refused_since.setdefault(source, now)
+            if now - first > self.resync_after:
+                self.resync_stream(source)
+                return True
         return False
+
+    def resync_stream(self, source):
+        """Forget a stream's last stamp after it was refused as out of order for ``resync_after``."""
+        self.stream_resyncs += 1
+        self.refused_since.pop(source, None)
+        if source == 'imu':
+            self.last_imu_stamp = None
+            self.initialized = False  # the filter restarts from the accelerometer, keeping the bias
+            self.gyro_bias = self.kalman.bias
+        else:
+            self.last_wheel_stamp = None
+            self.wheel_angle = None

@@ -27,8 +27,9 @@ from balbot_estimator.balance_state import BalanceStateEstimator
 from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import interface, params
-from balbot_model.health import WARN, Health, to_diagnostic_status
+from balbot_model.health import ERROR, WARN, Health, to_diagnostic_status
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
+from balbot_model.motor import GearedMotor
 from balbot_node.parameters import declare_parameter
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
@@ -79,9 +80,16 @@ class KalmanNode(Node):
             resync_angle=declare('resync_angle', 0.5, 'low-passed accelerometer/estimate disagreement that '
                                  're-initialises the tilt; 0 never', 'rad', 0.0, math.pi),
             resync_time=declare('resync_time', 0.1, 'time constant of that low-pass', 's', 0.001, 10.0),
+            max_clock_offset=declare('max_clock_offset', 0.5, '|stamp - node clock| beyond which a sample is '
+                                     'rejected; 0 never (a replay at another speed)', 's', 0.0, 1e6),
+            resync_after=declare('resync_after', 1.0, 'a stream refused as out of order this long is '
+                                 're-synchronised', 's', 0.01, 60.0),
+            max_wheel_rate=declare('max_wheel_rate', 2.0 * GearedMotor(robot.motor).no_load_speed(
+                robot.drive.battery_voltage), 'largest plausible wheel rate (2x no-load speed)', 'rad/s', 0.1, 1e4),
         )
         declare_realtime(self, self.health)
         self.published = 0
+        self.reported_stream_resyncs = 0
         self.prepare_messages()
 
         self.state_pub = self.create_publisher(JointState, interface.TOPIC_STATE, qos_profile_sensor_data)
@@ -109,12 +117,13 @@ class KalmanNode(Node):
             stamp_seconds(message.header),
             [positions[joint] for joint in WHEEL_JOINTS],
             [velocities[joint] for joint in WHEEL_JOINTS],
+            self.now(),
         )
 
     def on_imu(self, message):
         rate = (message.angular_velocity.x, message.angular_velocity.y, message.angular_velocity.z)
         accel = (message.linear_acceleration.x, message.linear_acceleration.y, message.linear_acceleration.z)
-        estimate = self.estimator.on_imu(stamp_seconds(message.header), rate, accel)
+        estimate = self.estimator.on_imu(stamp_seconds(message.header), rate, accel, self.now())
         if estimate is None:
             return
         state = self.state_message
@@ -125,6 +134,9 @@ class KalmanNode(Node):
         if self.imu_pub.get_subscription_count() > 0:
             self.imu_pub.publish(self.filtered_imu(message, estimate))
         self.published += 1
+
+    def now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def filtered_imu(self, raw, estimate):
         imu = self.imu_message
@@ -146,10 +158,17 @@ class KalmanNode(Node):
         return response
 
     def publish_diagnostics(self):
-        if self.estimator.calibrating:
+        resyncs = self.estimator.stream_resyncs
+        if resyncs > self.reported_stream_resyncs:
+            self.health.set_fault(f'{resyncs - self.reported_stream_resyncs} input stream(s) re-synchronised after '
+                                  f'{self.estimator.resync_after} s of out-of-order stamps', ERROR)
+            self.get_logger().error(self.health.fault)
+            self.reported_stream_resyncs = resyncs
+        elif self.estimator.calibrating:
             self.health.set_fault('calibrating the gyro: hold the robot still', WARN)
         elif self.health.fault is not None:
             self.health.clear_fault()
+        self.health.record('stream_resyncs', resyncs)
         self.health.record(interface.KEY_CALIBRATING, self.estimator.calibrating)
         self.health.record('states_published', self.published)
         self.health.record('tilt_resyncs', self.estimator.resyncs)
