@@ -56,7 +56,7 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
     imu = probe.node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
     wheels = probe.node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
     assert wait_until(lambda: imu.get_subscription_count() > 0 and wheels.get_subscription_count() > 0)
-    start = 1000.0
+    start = probe.node.get_clock().now().nanoseconds * 1e-9  # stamps on the node's clock, as a driver's are
     for k in range(200):  # 1 s of good data, then the bad samples, then good again
         wheels.publish(wheels_message(start + k * 0.005))
         imu.publish(imu_message(start + k * 0.005))
@@ -64,8 +64,9 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
     last = start + 199 * 0.005
     imu.publish(imu_message(last + 0.005, rate_y=math.nan))
     imu.publish(imu_message(last))  # duplicate stamp
-    imu.publish(imu_message(last - 0.5))  # out of order
+    imu.publish(imu_message(last - 0.1))  # out of order
     imu.publish(imu_message(last + 0.006, accel=(0.0, 0.0, 0.0)))  # no gravity: absurd
+    imu.publish(imu_message(last + 1000.0))  # far in the future: it once locked every later sample out
     for k in range(2, 100):
         wheels.publish(wheels_message(last + k * 0.005))
         imu.publish(imu_message(last + k * 0.005))
@@ -73,7 +74,8 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
 
     assert wait_until(lambda: 'rejected_imu_absurd_accel' in latest_values(probe, 'balbot_estimator'))
     values = latest_values(probe, 'balbot_estimator')
-    for reason in ('imu_not_finite', 'imu_duplicate_stamp', 'imu_out_of_order', 'imu_absurd_accel'):
+    for reason in ('imu_not_finite', 'imu_duplicate_stamp', 'imu_out_of_order', 'imu_absurd_accel',
+                   'imu_stamp_future'):
         assert values[f'rejected_{reason}'] == '1', values
     states = probe.received('state')
     assert all(math.isfinite(m.position[1]) for _, m in states)
@@ -116,27 +118,32 @@ def test_lqr_node_redesigns_k_at_run_time_and_refuses_bad_weights(nodes, probe):
 
 
 def test_sim_node_rejects_bad_torque_commands(nodes, probe):
-    nodes('balbot_sim.sim_node', params={'hold_time': -1.0})
+    sim = nodes('balbot_sim.sim_node')
     probe.subscribe('diagnostics', DiagnosticArray, qos=10)
     torque = probe.node.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data)
     assert wait_until(lambda: torque.get_subscription_count() > 0)
     bad = JointState(name=['left_wheel_joint', 'right_wheel_joint'], effort=[math.inf, 0.0])
     unnamed = JointState(name=['wheel'], effort=[0.01])
+    # Finite but absurd: ±1.7e308 N·m once overflowed the actuator lag to NaN and crashed the node.
+    huge = [JointState(name=['left_wheel_joint', 'right_wheel_joint'], effort=[sign * 1.7e308, sign * 1e6])
+            for sign in (1.0, -1.0)]
     sent = 0
 
-    def rejected_both():
+    def rejected_all():
         nonlocal sent
         torque.publish(bad)  # best effort: keep sending until the node has heard some
         torque.publish(unnamed)
+        torque.publish(huge[sent % 2])
         sent += 1
         values = latest_values(probe, 'balbot_sim')
-        counts = [int(values.get(f'rejected_torque_{reason}', 0)) for reason in ('names', 'not_finite')]
+        counts = [int(values.get(f'rejected_torque_{reason}', 0)) for reason in ('names', 'not_finite', 'implausible')]
         return min(counts) >= 3
 
-    assert wait_until(rejected_both, timeout=20.0)
+    assert wait_until(rejected_all, timeout=20.0)
     values = latest_values(probe, 'balbot_sim')
-    assert int(values['rejected_torque_not_finite']) <= sent and int(values['rejected_torque_names']) <= sent
+    assert all(int(values[f'rejected_torque_{reason}']) <= sent for reason in ('names', 'not_finite', 'implausible'))
     assert values['applied_torque'] == '0'
+    assert sim.alive()
 
 
 def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):
