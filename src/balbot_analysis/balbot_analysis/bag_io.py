@@ -143,9 +143,8 @@ class BagWriter:
         rosbags release this was checked against, the function returned here
         does the same bookkeeping (message counts, start and end times of the
         bag and the chunk, the chunk's message index) and writes the same
-        record in two writes: 3.4-5.5 → 1.3-1.7 µs per message (seven topics, in
-        process). Otherwise it calls
-        ``Writer.write``.
+        record in two writes: 3.4-5.5 → 1.3-1.7 µs per message (seven topics,
+        in process). Otherwise it calls ``Writer.write``.
         """
         connection = self._connections[topic]
         writer, counts = self._writer, self.counts

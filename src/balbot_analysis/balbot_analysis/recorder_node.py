@@ -24,8 +24,9 @@ SIGINT or SIGTERM closes the bag (summary and ``metadata.yaml``). A bad
 The node spins on rclpy's EventsExecutor through
 :func:`balbot_model.shutdown.spin_until_stopped`, as the other balbot nodes
 do: rclpy's default executor rebuilds its wait set in Python for every
-message and cost ~260 µs of CPU per recorded message at the twin's ~1200
-messages/s, against ~60 µs now (``bench/bench_recorder.py``).
+message and cost 270-290 µs of CPU per recorded message at the twin's ~1200
+messages/s, against 73-81 µs now and 62-67 µs for a raw subscriber that does
+nothing (``bench/bench_recorder.py``).
 
 Log time is the receive time on the node's clock, read in the
 subscription callback. With ``use_sim_time`` false (the default) that clock
