@@ -9,7 +9,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import Imu, JointState
 
-from balbot_analysis.bag_io import BagWriter, read_bag, recover
+from balbot_analysis.bag_io import read_bag, recover
 
 RECORDER = 'balbot_analysis.recorder_node'
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -185,42 +185,3 @@ def test_bad_params_file_is_one_line_and_exit_code_1(nodes, tmp_path, content, n
     assert len(lines) == 1, lines
     assert 'Traceback' not in lines[0] and (str(params_file) if named == 'file' else named) in lines[0]
     assert not (tmp_path / 'bag').exists()
-
-
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_per_topic_writer_writes_the_bag_write_writes(tmp_path, storage):
-    """The recorder's fast path (BagWriter.writer_for) against BagWriter.write: the same files, byte for byte."""
-    from rclpy.serialization import serialize_message
-
-    topics = {'/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', '/imu/data_raw': 'sensor_msgs/msg/Imu',
-              '/joint_states': 'sensor_msgs/msg/JointState'}
-    raws = [serialize_message(known_imu(i)) for i in range(3)]
-    # ~4 MB: chunks closed both by size (rosbags closes one beyond 1 MiB) and by flush(); a clock step back.
-    times = [10**18 + 1000 * i for i in range(12000)]
-    times[5000] -= 10**9
-    bags = {}
-    for name in ('write', 'writer_for'):
-        path = tmp_path / name / 'bag'
-        with BagWriter(path, storage) as writer:
-            for topic, msgtype in topics.items():
-                writer.add_topic(topic, msgtype)
-            fast = {topic: writer.writer_for(topic) for topic in topics}
-            for i, log_time in enumerate(times):
-                topic = list(topics)[1 + i % 2] if i % 100 else '/diagnostics'
-                if name == 'write':
-                    writer.write(topic, log_time, raws[i % 3])
-                else:
-                    fast[topic](log_time, raws[i % 3])
-                if i % 5000 == 4999:
-                    writer.flush()
-            counts = dict(writer.counts)
-        bags[name] = (path, counts)
-    (slow, slow_counts), (fast, fast_counts) = bags['write'], bags['writer_for']
-    assert fast_counts == slow_counts and sum(fast_counts.values()) == len(times)
-    assert (fast / 'metadata.yaml').read_bytes() == (slow / 'metadata.yaml').read_bytes()
-    if storage == 'mcap':
-        assert (fast / 'bag.mcap').read_bytes() == (slow / 'bag.mcap').read_bytes()
-    else:
-        with AnyReader([slow]) as a, AnyReader([fast]) as b:
-            read = [[(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()] for reader in (a, b)]
-        assert read[0] == read[1] and len(read[0]) == len(times)

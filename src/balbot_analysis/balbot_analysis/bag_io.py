@@ -25,14 +25,12 @@ import struct
 import tempfile
 from contextlib import ExitStack
 from dataclasses import dataclass, field
-from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 #: The message definitions bags are written with: ROS 2 Jazzy's.
@@ -43,13 +41,6 @@ STORAGE_SUFFIXES = {'.mcap': 'mcap', '.db3': 'sqlite3'}
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
 _MCAP_DATA_END, _MCAP_FOOTER = 0x0F, 0x02
 _INFINITE_NS = 2**63 - 1
-#: The rosbags release whose MCAP message writing :meth:`BagWriter.writer_for` reproduces (pinned in
-#: requirements.txt; tests/test_recorder.py checks the bytes). Any other release takes rosbags' own path.
-_ROSBAGS_MCAP_CHECKED = '0.11.9'
-_MCAP_MESSAGE = 0x05
-_MCAP_MESSAGE_HEADER = struct.Struct('<BQHIQQ')  # opcode, record length; channel id, sequence, log and publish time
-_MCAP_MESSAGE_FIELDS = 22  # the record's bytes before the data
-_MCAP_CHUNK_BYTES = 2**20  # rosbags closes the pending chunk once it holds more
 
 
 class BagError(Exception):
@@ -134,63 +125,20 @@ class BagWriter:
         self.counts[topic] += 1
 
     def writer_for(self, topic):
-        """``write(log_time_ns, raw)`` for one topic: :meth:`write`, the same bytes, faster.
+        """``write(log_time_ns, raw)`` for one topic: :meth:`write` with its lookups done once.
 
-        The recorder's per-message path; ``log_time_ns`` must be an int [ns
-        since epoch]. rosbags' ``Writer.write`` finds the connection in a list
-        by dataclass equality (microseconds with seven topics) and its MCAP
-        writer builds each record from five small writes. For MCAP with the
-        rosbags release this was checked against, the function returned here
-        does the same bookkeeping (message counts, start and end times of the
-        bag and the chunk, the chunk's message index) and writes the same
-        record in two writes: 3.4-5.5 → 1.3-1.7 µs per message (seven topics,
-        in process). Otherwise it calls ``Writer.write``.
+        The recorder's per-message path (one dictionary look-up less than :meth:`write`);
+        ``log_time_ns`` must be an int [ns since epoch]. The record itself is rosbags' to write.
         """
         connection = self._connections[topic]
-        writer, counts = self._writer, self.counts
-        storage = writer.storage
-        if not (type(storage) is McapWriter and writer.compression_mode == CompressionMode.NONE
-                and version('rosbags') == _ROSBAGS_MCAP_CHECKED):
-            write = writer.write
+        write = self._writer.write
+        counts = self.counts
 
-            def write_topic(log_time_ns, raw):
-                write(connection, log_time_ns, raw)
-                counts[topic] += 1
-
-            return write_topic
-
-        cid, bag_counts, channel_counts = connection.id, writer.counts, storage.channel_stats
-        pack = _MCAP_MESSAGE_HEADER.pack
-
-        def write_mcap(log_time_ns, raw):
-            if writer.storage is None:
-                raise BagError(f'{self.path}: written to after close')
-            # rosbags.rosbag2.Writer.write
-            bag_counts[cid] += 1
-            if log_time_ns < writer.min_timestamp:
-                writer.min_timestamp = log_time_ns
-            if log_time_ns > writer.max_timestamp:
-                writer.max_timestamp = log_time_ns
-            # rosbags.rosbag2.storage_mcap.McapWriter.write
-            if log_time_ns < storage.message_start_time:
-                storage.message_start_time = log_time_ns
-            if log_time_ns > storage.message_end_time:
-                storage.message_end_time = log_time_ns
-            channel_counts[cid] += 1
-            chunk = storage.chunk  # a new one after each close_chunk
-            if log_time_ns < chunk.message_start_time:
-                chunk.message_start_time = log_time_ns
-            if log_time_ns > chunk.message_end_time:
-                chunk.message_end_time = log_time_ns
-            bio = chunk.bio
-            chunk.msgs[cid].append((log_time_ns, bio.tell()))
-            bio.write(pack(_MCAP_MESSAGE, _MCAP_MESSAGE_FIELDS + len(raw), cid, 0, log_time_ns, log_time_ns))
-            bio.write(raw)
-            if bio.tell() > _MCAP_CHUNK_BYTES:
-                storage.close_chunk()
+        def write_topic(log_time_ns, raw):
+            write(connection, log_time_ns, raw)
             counts[topic] += 1
 
-        return write_mcap
+        return write_topic
 
     def write_message(self, topic, log_time_ns, message):
         """Serialize a rosbags message object and write it."""
