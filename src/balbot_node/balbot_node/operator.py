@@ -1,0 +1,464 @@
+"""op: the operator's handle on a running balbot graph (``./balbot op ...``).
+
+ros2cli is not installable on the pip path, so this command does the few
+things an operator needs of ``ros2 service call``, ``ros2 param`` and
+``ros2 topic echo diagnostics``, by name rather than by service type:
+
+    op release | reset            sim_node's sim/release, sim/reset
+    op push [FORCE_N]             set sim_node's push_force (if given), then sim/push
+    op enable | disable           lqr_node's enable (std_srvs/SetBool true / false)
+    op estimator-reset            kalman_node's reset
+    op status                     one line: every node's diagnostics and whether the loop is ready
+    op get NODE PARAM             NODE PARAM = VALUE
+    op set NODE PARAM VALUE       VALUE is YAML, as for ``ros2 param set``
+    op describe NODE [PARAM ...]  one line per parameter: type, range, read-only, description
+
+Every command prints one line on stdout and exits 0, or one line
+``op: <reason>`` on stderr and exits 1 (a usage error exits 2). A service
+that does not appear within ``--timeout`` seconds (default 5) is reported
+with the node expected to provide it. Node names may be given with or
+without the leading '/'. The command is a node like any other: it honours
+ROS_DOMAIN_ID, and discovery stays on this machine
+(ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the environment says
+otherwise.
+
+``status`` listens to ``diagnostics`` for 1.5 s, and on, up to
+``--timeout``, until every node seen has reported: nodes report once a
+second, and a fresh participant can take 2-3 s to discover the loop's
+nodes, so once one loop node has reported it also waits for a node at each
+end of the loop's streams (the twin or the drivers, the estimator, the
+controller). The loop's readiness is :class:`~balbot_node.readiness.LoopReadiness`
+fed over the same window.
+
+``set`` parses VALUE as ``ros2 param set`` does (``0.5``, ``[1, 2]``,
+``true``; what is not a number, a bool or a list of one kind is a string),
+except that a number for a parameter declared double (or double array) is
+sent as a double: ``set lqr_node fall_angle 1`` and ``input_weight 1e-6``
+(a string to YAML 1.1) just work.
+"""
+
+import argparse
+import json
+import os
+import sys
+import threading
+import time
+
+import yaml
+from rcl_interfaces.msg import ParameterType
+
+from balbot_model import interface
+from balbot_model.health import ERROR, OK, STALE, WARN
+
+__all__ = ['main', 'parse_value', 'format_value']
+
+DEFAULT_TIMEOUT = 5.0  # s for a service to appear, and again for its answer
+# status listens at least LISTEN (nodes report once a second), then on, up to --timeout, until every
+# node seen has reported and none has turned up for DISCOVERY_QUIET. Seen: a discovered publisher of
+# diagnostics and, once a loop node has reported, a node at each end of the loop's streams
+# (LOOP_ENDPOINTS). Discovery is what takes the time: a fresh participant on a shared 2-core machine
+# was measured to find the balbot nodes one after the other, often a second apart, the last after 2-3 s.
+LISTEN = 1.5  # s
+DISCOVERY_QUIET = 1.0  # s
+LOOP_ENDPOINTS = (  # (publisher?, topic): the loop is closed only with a node at each of these
+    (True, interface.TOPIC_IMU_RAW),  # sim_node, or imu_node
+    (True, interface.TOPIC_JOINT_STATES),  # sim_node, or encoder_node
+    (True, interface.TOPIC_STATE),  # kalman_node
+    (True, interface.TOPIC_WHEEL_TORQUE),  # lqr_node
+    (False, interface.TOPIC_WHEEL_TORQUE),  # sim_node, or qik_node
+)
+
+LEVELS = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
+LOOP_ORDER = (interface.HARDWARE_SIM, interface.HARDWARE_ESTIMATOR, interface.HARDWARE_CONTROLLER)
+TYPE_NAMES = {
+    ParameterType.PARAMETER_NOT_SET: 'not set',
+    ParameterType.PARAMETER_BOOL: 'bool',
+    ParameterType.PARAMETER_INTEGER: 'integer',
+    ParameterType.PARAMETER_DOUBLE: 'double',
+    ParameterType.PARAMETER_STRING: 'string',
+    ParameterType.PARAMETER_BYTE_ARRAY: 'byte array',
+    ParameterType.PARAMETER_BOOL_ARRAY: 'bool array',
+    ParameterType.PARAMETER_INTEGER_ARRAY: 'integer array',
+    ParameterType.PARAMETER_DOUBLE_ARRAY: 'double array',
+    ParameterType.PARAMETER_STRING_ARRAY: 'string array',
+}
+
+# The nodes that provide the services (their default names; the commands assume the root namespace).
+SIM_NODE, ESTIMATOR_NODE, CONTROLLER_NODE = 'sim_node', 'kalman_node', 'lqr_node'
+
+
+class OperatorError(Exception):
+    """A command failed; the message is the one line the operator sees."""
+
+
+# --- values ---------------------------------------------------------------------------------------
+
+
+def parse_value(text, declared=ParameterType.PARAMETER_NOT_SET):
+    """The Python value ``ros2 param set`` would send for ``text``, numbers made doubles where declared so.
+
+    :param declared: the parameter's declared ParameterType (NOT_SET: no conversion).
+    """
+    try:
+        loaded = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if declared == ParameterType.PARAMETER_DOUBLE:
+        number = _as_float(loaded)
+        if number is not None:
+            return number
+    elif declared == ParameterType.PARAMETER_DOUBLE_ARRAY and isinstance(loaded, list) and loaded:
+        numbers = [_as_float(v) for v in loaded]
+        if None not in numbers:
+            return numbers
+    if isinstance(loaded, bool | int | float):
+        return loaded
+    if isinstance(loaded, list) and loaded:
+        for kind in (bool, int, float, str):
+            if all(type(v) is kind for v in loaded):
+                return loaded
+    return text  # like ros2 param set: anything else is the string as typed
+
+
+def _as_float(value):
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int | float):
+        return float(value)
+    if isinstance(value, str):
+        try:
+            return float(value)  # YAML 1.1 reads 1e-6 (no dot) as a string
+        except ValueError:
+            return None
+    return None
+
+
+def format_value(value):
+    """A parameter value as it would be typed to ``set``."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, list | tuple):
+        return '[' + ', '.join(json.dumps(v) if isinstance(v, str) else format_value(v) for v in value) + ']'
+    if isinstance(value, str):
+        return value if value else "''"
+    return str(value)
+
+
+def _number(value):
+    return format_value(float(value)) if isinstance(value, float) else str(value)
+
+
+# --- the graph ------------------------------------------------------------------------------------
+
+
+def _node(name):
+    """(path for the service names, name to print) of a node given with or without its leading '/'."""
+    bare = name.strip().lstrip('/')
+    if not bare:
+        raise OperatorError(f'not a node name: {name!r}')
+    return '/' + bare, bare
+
+
+def _domain():
+    return os.environ.get('ROS_DOMAIN_ID') or '0'
+
+
+def _reach(node, action, timeout):
+    """Run ``action()``; a GraphError becomes one line naming ``node``."""
+    from balbot_node.errors import GraphError
+
+    try:
+        return action()
+    except GraphError as error:
+        reason = str(error).replace(' (is its node running?)', '')
+        raise OperatorError(f'{reason}: is {node} running? (waited {timeout:g} s, ROS_DOMAIN_ID {_domain()})') \
+            from None
+
+
+def _trigger(client, node, service, timeout):
+    response = _reach(node, lambda: client.trigger(service, timeout), timeout)
+    if not response.success:
+        raise OperatorError(f'{node} refused {service}: {response.message}')
+    return f'{node}: {response.message}'
+
+
+def _set_bool(client, node, service, value, timeout):
+    response = _reach(node, lambda: client.set_bool(service, value, timeout), timeout)
+    if not response.success:
+        raise OperatorError(f'{node} refused {service} {format_value(value)}: {response.message}')
+    return f'{node}: {response.message}'
+
+
+def _describe(client, path, name, parameters, timeout):
+    """Descriptors of ``parameters`` on the node; one that is not declared is an error naming it."""
+    descriptors = _reach(name, lambda: client.describe_parameters(path, parameters, timeout), timeout)
+    if len(descriptors) == len(parameters):
+        return descriptors
+    # rclpy answers nothing at all when one name is undeclared: find which.
+    for parameter in parameters:
+        if not _reach(name, lambda p=parameter: client.describe_parameters(path, [p], timeout), timeout):
+            raise OperatorError(f'{name} has no parameter {parameter!r}')
+    raise OperatorError(f'{name} described {len(descriptors)} of {len(parameters)} parameters')
+
+
+def _set(client, node_name, parameter, text, timeout):
+    """Set ``parameter`` from ``text`` (YAML); returns the value sent."""
+    path, name = _node(node_name)
+    (descriptor,) = _describe(client, path, name, [parameter], timeout)
+    value = parse_value(text, descriptor.type) if isinstance(text, str) else text
+    try:
+        ((_, successful, reason),) = _reach(name, lambda: client.set_parameters(path, {parameter: value}, timeout),
+                                           timeout)
+    except TypeError as error:  # rclpy cannot make a parameter of it
+        raise OperatorError(f'{name} {parameter}: cannot send {text!r}: {error}') from None
+    if not successful:
+        raise OperatorError(f'{name} refused {parameter} = {format_value(value)}: {reason}')
+    return value
+
+
+# --- the commands ---------------------------------------------------------------------------------
+
+
+def cmd_release(client, arguments):
+    return _trigger(client, SIM_NODE, interface.SERVICE_SIM_RELEASE, arguments.timeout)
+
+
+def cmd_reset(client, arguments):
+    return _trigger(client, SIM_NODE, interface.SERVICE_SIM_RESET, arguments.timeout)
+
+
+def cmd_push(client, arguments):
+    if arguments.force is not None:
+        _set(client, SIM_NODE, 'push_force', float(arguments.force), arguments.timeout)
+    return _trigger(client, SIM_NODE, interface.SERVICE_SIM_PUSH, arguments.timeout)
+
+
+def cmd_enable(client, arguments):
+    return _set_bool(client, CONTROLLER_NODE, interface.SERVICE_ENABLE, True, arguments.timeout)
+
+
+def cmd_disable(client, arguments):
+    return _set_bool(client, CONTROLLER_NODE, interface.SERVICE_ENABLE, False, arguments.timeout)
+
+
+def cmd_estimator_reset(client, arguments):
+    return _trigger(client, ESTIMATOR_NODE, interface.SERVICE_ESTIMATOR_RESET, arguments.timeout)
+
+
+def cmd_get(client, arguments):
+    path, name = _node(arguments.node)
+    _describe(client, path, name, [arguments.param], arguments.timeout)
+    values = _reach(name, lambda: client.get_parameters(path, [arguments.param], arguments.timeout),
+                    arguments.timeout)
+    return f'{name} {arguments.param} = {format_value(values[arguments.param])}'
+
+
+def cmd_set(client, arguments):
+    value = _set(client, arguments.node, arguments.param, arguments.value, arguments.timeout)
+    return f'{_node(arguments.node)[1]} {arguments.param} = {format_value(value)}: set'
+
+
+def cmd_describe(client, arguments):
+    from rcl_interfaces.srv import ListParameters
+
+    path, name = _node(arguments.node)
+    parameters = list(arguments.params)
+    if not parameters:
+        response = _reach(name, lambda: client.call(ListParameters, f'{path}/list_parameters',
+                                                    ListParameters.Request(), arguments.timeout), arguments.timeout)
+        parameters = sorted(response.result.names)
+        if not parameters:
+            return f'{name}: no parameters'
+    descriptors = _describe(client, path, name, parameters, arguments.timeout)
+    return '\n'.join(_description(name, parameter, d) for parameter, d in zip(parameters, descriptors, strict=True))
+
+
+def _description(node, parameter, descriptor):
+    parts = [TYPE_NAMES.get(descriptor.type, f'type {descriptor.type}')]
+    for bounds in list(descriptor.floating_point_range) + list(descriptor.integer_range):
+        step = f' step {_number(bounds.step)}' if bounds.step else ''
+        parts.append(f'range [{_number(bounds.from_value)}, {_number(bounds.to_value)}]{step}')
+    parts.append('read-only' if descriptor.read_only else 'read-write')
+    if descriptor.additional_constraints:
+        parts.append(descriptor.additional_constraints)
+    text = ', '.join(parts)
+    return f'{node} {parameter}: {text}' + (f': {descriptor.description}' if descriptor.description else '')
+
+
+def cmd_status(client, arguments):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from balbot_node.client import wait_until
+    from balbot_node.readiness import ReadinessMonitor
+
+    reports = {}  # node name -> (level, message, hardware id, {key: value})
+    lock = threading.Lock()
+
+    def on_diagnostics(message):
+        with lock:
+            for status in message.status:
+                level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
+                reports[status.name.split(':')[0].strip()] = (
+                    level, status.message, status.hardware_id, {v.key: v.value for v in status.values})
+
+    client.node.create_subscription(DiagnosticArray, interface.TOPIC_DIAGNOSTICS, on_diagnostics, 50)
+    monitor = ReadinessMonitor(client)
+    graph, own_name = client.node, client.node.get_name()
+
+    def nodes_at(publisher, topic):
+        info = (graph.get_publishers_info_by_topic if publisher else graph.get_subscriptions_info_by_topic)(
+            client.resolve(topic))
+        return {endpoint.node_name for endpoint in info} - {own_name}
+
+    def survey():
+        """(reported, seen but silent, loop ends not discovered) as they stand now."""
+        with lock:
+            reported = set(reports)
+            loop_reported = any(hardware_id in LOOP_ORDER for _, _, hardware_id, _ in reports.values())
+        seen = nodes_at(True, interface.TOPIC_DIAGNOSTICS)
+        gaps = []
+        if loop_reported:
+            for publisher, topic in LOOP_ENDPOINTS:
+                ends = nodes_at(publisher, topic)
+                seen |= ends
+                if not ends:
+                    gaps.append(f'{"publisher" if publisher else "subscriber"} of {client.resolve(topic)}')
+        return reported, sorted(seen - reported), gaps
+
+    started = time.monotonic()
+    known, last_new = set(), [started]  # every node seen so far; when the last one turned up
+
+    def complete():
+        now = time.monotonic()
+        reported, silent, gaps = survey()
+        if not reported | set(silent) <= known:
+            known.update(reported, silent)
+            last_new[0] = now
+        return (now - started >= LISTEN and now - last_new[0] >= DISCOVERY_QUIET and bool(reported)
+                and not silent and not gaps)
+
+    window = max(arguments.timeout, LISTEN)
+    try:
+        wait_until(complete, window, 'diagnostics')
+    except TimeoutError:
+        pass  # what is still missing is reported below
+    reported, silent, gaps = survey()
+    monitor.close()
+    with lock:
+        seen = dict(reports)
+    if not seen:
+        also = f' (silent: {", ".join(silent)})' if silent else ''
+        raise OperatorError(f'no node reported on {client.resolve(interface.TOPIC_DIAGNOSTICS)} within '
+                            f'{window:g} s{also}: is the graph running on ROS_DOMAIN_ID {_domain()}?')
+
+    def order(item):
+        name, (_, _, hardware_id, _) = item
+        return (LOOP_ORDER.index(hardware_id) if hardware_id in LOOP_ORDER else len(LOOP_ORDER), name)
+
+    parts = []
+    for name, (level, message, hardware_id, values) in sorted(seen.items(), key=order):
+        facts = _facts(hardware_id, values)
+        parts.append(f'{name}: {LEVELS.get(level, level)} {message}' + (f' [{", ".join(facts)}]' if facts else ''))
+    parts += [f'{name}: STALE no diagnostics within {window:g} s' for name in silent]
+    readiness = monitor.readiness
+    readiness.twin = any(hardware_id == interface.HARDWARE_SIM for _, _, hardware_id, _ in seen.values())
+    missing = readiness.missing()
+    loop = 'loop: ready' if missing is None else f'loop: not ready: {missing}'
+    parts.append(loop + (f' (not discovered: {", ".join(gaps)})' if gaps else ''))
+    return ' | '.join(parts)
+
+
+def _facts(hardware_id, values):
+    def flag(key, true, false=None):
+        if key not in values:
+            return []
+        text = true if values[key] == 'True' else false
+        return [text] if text else []
+
+    if hardware_id == interface.HARDWARE_SIM:
+        return flag(interface.KEY_HELD, 'held', 'released') + flag(interface.KEY_FALLEN, 'fallen')
+    if hardware_id == interface.HARDWARE_ESTIMATOR:
+        return flag(interface.KEY_CALIBRATING, 'calibrating', 'calibrated')
+    if hardware_id == interface.HARDWARE_CONTROLLER:
+        return flag(interface.KEY_ARMED, 'armed', 'disarmed') + flag(interface.KEY_FALLEN, 'fallen')
+    return []
+
+
+COMMANDS = {
+    'release': (cmd_release, f"let go of the held twin ({SIM_NODE}'s {interface.SERVICE_SIM_RELEASE})"),
+    'reset': (cmd_reset, f"put the twin back at its initial state, held ({interface.SERVICE_SIM_RESET})"),
+    'push': (cmd_push, f'push the twin ({interface.SERVICE_SIM_PUSH}), with FORCE_N as push_force if given'),
+    'enable': (cmd_enable, f"arm {CONTROLLER_NODE} (and clear a fall latch)"),
+    'disable': (cmd_disable, f'disarm {CONTROLLER_NODE}: zero torque'),
+    'estimator-reset': (cmd_estimator_reset, f"restart {ESTIMATOR_NODE}'s filter (and its gyro calibration)"),
+    'status': (cmd_status, 'one line: every node on diagnostics, and whether the loop is ready'),
+    'get': (cmd_get, 'print NODE PARAM = VALUE'),
+    'set': (cmd_set, 'set a parameter; VALUE is YAML as for ros2 param set'),
+    'describe': (cmd_describe, "a node's parameters: type, range, read-only, description"),
+}
+
+
+# --- the command line -----------------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f'op: {message} (op --help for usage)\n')
+
+
+def parse_arguments(argv):
+    parser = _Parser(prog='op', description="the operator's handle on a running balbot graph",
+                     epilog='Each command prints one line; failures print "op: <reason>" on stderr and exit 1.')
+    timeout = {'type': float, 'metavar': 'S', 'help': 'wait this long for a service to appear (default 5)'}
+    parser.add_argument('--timeout', default=DEFAULT_TIMEOUT, **timeout)
+    commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND', parser_class=_Parser)
+    sub = {}
+    for command, (_, help_text) in COMMANDS.items():
+        sub[command] = commands.add_parser(command, help=help_text, description=help_text)
+        sub[command].add_argument('--timeout', default=argparse.SUPPRESS, **timeout)  # also after the command
+    sub['push'].add_argument('force', nargs='?', type=float, metavar='FORCE_N', help='push_force to set first [N]')
+    for command in ('get', 'set', 'describe'):
+        sub[command].add_argument('node', metavar='NODE', help='node name, with or without the leading /')
+    sub['get'].add_argument('param', metavar='PARAM')
+    sub['set'].add_argument('param', metavar='PARAM')
+    sub['set'].add_argument('value', metavar='VALUE', help='YAML: 0.5, [1, 2], true, a string')
+    sub['describe'].add_argument('params', nargs='*', metavar='PARAM', help='default: every parameter')
+    arguments = parser.parse_args(argv)
+    if not arguments.timeout > 0.0:
+        parser.error(f'--timeout must be > 0, got {arguments.timeout:g}')
+    return arguments
+
+
+def main(argv=None):
+    """Run one operator command; returns the exit status (0, or 1 after printing the reason)."""
+    arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    command, _ = COMMANDS[arguments.command]
+    client = None
+    try:
+        from balbot_node.client import GraphClient
+
+        try:
+            client = GraphClient('op')
+        except Exception as error:  # rclpy's C layer raises RCLError (e.g. a bad ROS_DOMAIN_ID)
+            raise OperatorError(f'cannot start a ROS node: {" ".join(str(error).split())}') from None
+        line = command(client, arguments)
+    except OperatorError as error:
+        print(f'op: {arguments.command}: {error}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f'op: {arguments.command}: interrupted', file=sys.stderr)
+        return 1
+    finally:
+        if client is not None:
+            client.close()
+        if 'rclpy' in sys.modules:  # imported by GraphClient, possibly initialised
+            sys.modules['rclpy'].try_shutdown()
+    print(line, flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
