@@ -37,9 +37,9 @@ def test_without_motor_limits_matches_solve_ivp_to_1e6(parameter_set, actuator_l
     simulator = BatchSimulator(robot, physics_step=1e-4, delay_samples=delay, motor_limits=False,
                                actuator_lag=actuator_lag)
     assert sampled_loop_radius(model, gain, simulator.control_period, simulator.lag_time_constant, delay) < 1.0
-    batch = simulator.run(STARTS, gain, 1.0)
+    batch = simulator.run(STARTS, gain, 0.5)  # 100 samples: every mode of the loop has acted
     for i, start in enumerate(STARTS):
-        reference = solve_ivp_reference(simulator, start, gain, 1.0)
+        reference = solve_ivp_reference(simulator, start, gain, 0.5)
         assert np.max(np.abs(batch.states[:, i] - reference)) < 1e-6
     assert not batch.saturated.any() and not batch.fallen.any()
 

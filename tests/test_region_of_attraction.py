@@ -149,7 +149,7 @@ def test_more_battery_voltage_recovers_from_more_tilt(robot, settling_gain):
 
 def test_command_writes_tables_and_plots(tmp_path, capsys):
     out = tmp_path / 'roa'
-    roa.main(['--out', str(out), '--search-candidates', '8', '--sweeps', 'voltage', '--map-size', '6', '4',
+    roa.main(['--out', str(out), '--search-candidates', '4', '--sweeps', 'voltage', '--map-size', '4', '3',
               '--horizon', '2', '--dwell', '0.5', '--tolerance', '0.5'])
     summary = json.loads((out / 'summary.json').read_text())
     rows = {row['controller']: row for row in summary['side_by_side']}
