@@ -8,11 +8,12 @@ and the drivers' common ``main`` body.
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from balbot_model import params
 from balbot_model.health import ERROR, to_diagnostic_status
+from balbot_node.parameters import declare_parameter
 from balbot_node.runtime import run_node
 
 DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -37,14 +38,13 @@ def run_driver(node_class, name, release, args=None):
 
 
 def declare(node, name, default, description, read_only=True):
-    """Declare a parameter and return its value.
+    """Declare a parameter and return its value (:func:`balbot_node.parameters.declare_parameter`).
 
     Device settings are read-only: they take effect at start-up only, so a
     runtime change is refused (with rclpy's "read-only" reason) rather than
     silently ignored.
     """
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    return node.declare_parameter(name, default, descriptor).value
+    return declare_parameter(node, name, default, description, read_only=read_only)
 
 
 def load_parameter_set(node):

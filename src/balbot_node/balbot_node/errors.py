@@ -1,6 +1,6 @@
 """The exceptions of balbot's graph-side tools, in one place."""
 
-__all__ = ['GraphError', 'NotReadyError']
+__all__ = ['GraphError', 'NotReadyError', 'OperatorError']
 
 
 class GraphError(RuntimeError):
@@ -9,3 +9,7 @@ class GraphError(RuntimeError):
 
 class NotReadyError(TimeoutError):
     """The loop did not come up: the message names the missing link and its node."""
+
+
+class OperatorError(Exception):
+    """An operator command failed (``./balbot op``); the message is the one line the operator sees."""

@@ -49,6 +49,7 @@ from rcl_interfaces.msg import ParameterType
 
 from balbot_model import interface
 from balbot_model.health import ERROR, OK, STALE, WARN
+from balbot_node.errors import GraphError, OperatorError
 
 __all__ = ['main', 'parse_value', 'format_value']
 
@@ -85,10 +86,6 @@ TYPE_NAMES = {
 
 # The nodes that provide the services (their default names; the commands assume the root namespace).
 SIM_NODE, ESTIMATOR_NODE, CONTROLLER_NODE = 'sim_node', 'kalman_node', 'lqr_node'
-
-
-class OperatorError(Exception):
-    """A command failed; the message is the one line the operator sees."""
 
 
 # --- values ---------------------------------------------------------------------------------------
@@ -167,8 +164,6 @@ def _domain():
 
 def _reach(node, action, timeout):
     """Run ``action()``; a GraphError becomes one line naming ``node``."""
-    from balbot_node.errors import GraphError
-
     try:
         return action()
     except GraphError as error:
