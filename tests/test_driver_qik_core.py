@@ -215,3 +215,21 @@ def test_set_parameter_failure_is_reported(qik):
     device.autobaud()
     with pytest.raises(QikError, match='bad value'):
         device.set_parameter(1, 9)
+
+
+def test_an_error_byte_with_noise_behind_it_or_unused_bits_set_is_no_error_byte(qik):
+    """Garbage on the line was once read as a false data_overrun: only a clean one-byte answer counts."""
+    emulator, port = qik
+    device = QikDevice(port)
+    device.autobaud()
+    assert device.firmware_version() == '2'
+    emulator.inject_error(1 << 3)
+    assert device.error_byte() == 0x08  # a real data overrun, read and cleared
+    emulator.reply_noise = b'\x5a\x08\x13'
+    emulator.inject_error(1 << 3)
+    assert device.error_byte() is None  # the answer came with bytes behind it: not trusted
+    emulator.reply_noise = b''
+    assert port.in_waiting == 0  # the noise was discarded with it
+    emulator.inject_error(0x0C)  # bit 2 is never set by a Qik
+    assert device.error_byte() is None
+    assert device.error_byte() == 0

@@ -62,8 +62,18 @@ class QikDevice:
         return chr(version)
 
     def error_byte(self):
-        """The error byte; reading it clears it on the Qik."""
-        return self.query(qp.GET_ERROR_BYTE, what='error byte')
+        """The error byte, or None when what came back cannot be the Qik's answer alone.
+
+        Reading it clears it on the Qik. Garbage on the line once read as a
+        false ``data_overrun``: a byte with the unused bits 0-2 set, or with
+        more bytes already behind it (the Qik answers exactly one), is no
+        error byte; the input is discarded and None returned.
+        """
+        value = self.query(qp.GET_ERROR_BYTE, what='error byte')
+        if value & qp.UNUSED_ERROR_BITS or getattr(self.port, 'in_waiting', 0):
+            self.port.reset_input_buffer()
+            return None
+        return value
 
     def get_parameter(self, number):
         value = self.query(qp.GET_PARAMETER, (number,), what=f'value of parameter {number}')

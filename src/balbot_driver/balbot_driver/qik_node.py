@@ -211,7 +211,7 @@ class QikNode(Node):
         self.eeprom_writes += len(written)
         self.health.record('eeprom_writes', self.eeprom_writes)
         leftover = qik.error_byte()  # e.g. a format error from our 0xAA if the Qik had autobauded already
-        self.health.record('startup_error_byte', f'0x{leftover:02X}')
+        self.health.record('startup_error_byte', 'unreadable (noise)' if leftover is None else f'0x{leftover:02X}')
         qik.set_speeds((0, 0))
         self.motors_driven = False
         self.health.record('firmware_version', version)
@@ -311,6 +311,9 @@ class QikNode(Node):
     def poll_error_byte(self, now):
         self.next_error_poll = now + self.error_poll_period
         error_byte = self.qik.error_byte()
+        if error_byte is None:
+            self.health.reject('error_byte_noise')  # not an answer the Qik could give: no false alarm
+            return
         if not error_byte:
             return
         names = qp.decode_error_byte(error_byte)

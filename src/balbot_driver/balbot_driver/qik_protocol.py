@@ -51,6 +51,7 @@ SET_PARAMETER_RESULTS = {0: 'ok', 1: 'bad parameter', 2: 'bad value'}
 
 #: error byte bit -> name (bits 0-2 are unused on the 2s9v1)
 ERROR_BITS = {3: 'data_overrun', 4: 'frame_error', 5: 'crc_error', 6: 'format_error', 7: 'timeout'}
+UNUSED_ERROR_BITS = 0x07  # bits 0-2 are always 0 in a real error byte
 
 SERIAL_TIMEOUT_UNIT = 0.262  # s, parameter 3 = x | y << 4 gives 0.262 s * x * 2**y
 

@@ -62,6 +62,7 @@ class QikEmulator(PtyDevice):
         self.raw_received = bytearray()
         self.timed_out = False
         self.answering = True
+        self.reply_noise = b''  # bytes a noisy line adds behind every reply, for tests
         self._needs_autobaud = autobaud
         self._packet = bytearray()
         self._last_valid_packet = time.monotonic()
@@ -167,7 +168,7 @@ class QikEmulator(PtyDevice):
         if command == qp.GET_FIRMWARE_VERSION:
             self.send(self.firmware_version.encode('ascii'))
         elif command == qp.GET_ERROR_BYTE:
-            self.send(bytes([self.error_byte]))
+            self.send(bytes([self.error_byte]) + self.reply_noise)
             self.error_byte = 0
         elif command == qp.GET_PARAMETER:
             self._get_parameter(data[0])
