@@ -85,3 +85,7 @@ def test_by_hand_balance_fall_reset_balance(nodes, probe):
     enable_and_release(probe, started)
     assert_balances(probe)
     assert all(process.alive() for process in started)
+    # lqr_node's latency figures restart at enable: fewer samples than the answers it gave since its start.
+    controller = [{v.key: v.value for v in s.values} for _, array in probe.received('diagnostics')
+                  for s in array.status if s.hardware_id == interface.HARDWARE_CONTROLLER]
+    assert 0 < int(controller[-1]['latency_samples']) < int(controller[-1]['outputs'])

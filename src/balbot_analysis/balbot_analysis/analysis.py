@@ -30,7 +30,8 @@ Choices, stated once:
   is the recorder's receive time, so the figure includes one DDS hop to the
   recorder. The loop's own latency, without that hop, is lqr_node's
   (``controller_*``): state stamp to its torque, every answered state since
-  the node started, from its last ``diagnostics`` in the bag.
+  the node started or was last enabled, from its last ``diagnostics`` in the
+  bag.
 - Covariance (Fig. 19): the full 2×2 Kalman P is not in a standard message;
   ``imu/data`` carries P[0,0] in ``orientation_covariance[4]`` and P[1,1] in
   ``angular_velocity_covariance[4]``. The norm shown is that of diag(P),

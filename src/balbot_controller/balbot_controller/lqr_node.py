@@ -3,8 +3,8 @@
 The torque is computed in the ``state`` callback, u = −Kx saturated at
 ``max_torque``, split evenly over both wheels and stamped with the state's
 stamp, so sensor-to-torque latency can be measured downstream (and is
-measured here: ``latency_p50/p99/max`` in diagnostics, since start,
-:mod:`balbot_controller.latency`). K is designed at start-up from the
+measured here: ``latency_p50/p99/max`` in diagnostics, since start or since
+the last ``enable``, :mod:`balbot_controller.latency`). K is designed at start-up from the
 parameter set's model and the weights; setting ``state_weights`` or
 ``input_weight`` at run time redesigns it (this replaces the paper's
 LCD-and-buttons tuning), and invalid weights are refused with the reason.
@@ -160,6 +160,7 @@ class LqrNode(Node):
     def on_enable(self, request, response):
         if request.data:
             self.controller.arm()
+            self.latency = LatencyHistogram()  # the figures describe the run that arming starts
             response.message = 'armed'
         else:
             self.controller.disarm()

@@ -61,6 +61,9 @@ def run_twin(arguments):
         monitor = ReadinessMonitor(client)
         monitor.wait(STARTUP_TIMEOUT, nodes + [recorder])
         monitor.close()
+        # Armed already (autostart); enabling again restarts lqr_node's latency figures, so that the
+        # summary describes the free run, not the start-up seconds while the twin was held.
+        client.set_bool(interface.SERVICE_ENABLE, True)
         print(f'[twin] {client.trigger(interface.SERVICE_SIM_RELEASE).message}', flush=True)
         time.sleep(arguments.push_at)  # the twin runs on its own: nothing to wait for but the clock
         print(f'[twin] push: {client.trigger(interface.SERVICE_SIM_PUSH).message}', flush=True)
