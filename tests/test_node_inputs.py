@@ -10,6 +10,8 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
+from balbot_node.client import wait_until
+
 
 def latest_values(probe, hardware_id, timeout=15.0):
     """Key-values of the newest DiagnosticStatus from ``hardware_id``."""
@@ -21,15 +23,6 @@ def latest_values(probe, hardware_id, timeout=15.0):
                     return {v.key: v.value for v in status.values}
         time.sleep(0.1)
     raise TimeoutError(f'no diagnostics from {hardware_id}')
-
-
-def wait_until(condition, timeout=15.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.1)
-    return False
 
 
 def imu_message(seconds, rate_y=0.0, accel=(0.0, 0.0, 9.81)):
@@ -55,7 +48,8 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
     probe.subscribe('state', JointState)
     imu = probe.node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
     wheels = probe.node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
-    assert wait_until(lambda: imu.get_subscription_count() > 0 and wheels.get_subscription_count() > 0)
+    wait_until(lambda: imu.get_subscription_count() > 0 and wheels.get_subscription_count() > 0, 15.0,
+               'kalman_node subscribed to imu/data_raw and joint_states')
     start = probe.node.get_clock().now().nanoseconds * 1e-9  # stamps on the node's clock, as a driver's are
     for k in range(200):  # 1 s of good data, then the bad samples, then good again
         wheels.publish(wheels_message(start + k * 0.005))
@@ -72,7 +66,8 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
         imu.publish(imu_message(last + k * 0.005))
         time.sleep(0.004)
 
-    assert wait_until(lambda: 'rejected_imu_absurd_accel' in latest_values(probe, 'balbot_estimator'))
+    wait_until(lambda: 'rejected_imu_absurd_accel' in latest_values(probe, 'balbot_estimator'), 15.0,
+               'kalman_node counting the absurd sample')
     values = latest_values(probe, 'balbot_estimator')
     for reason in ('imu_not_finite', 'imu_duplicate_stamp', 'imu_out_of_order', 'imu_absurd_accel',
                    'imu_stamp_future'):
@@ -121,7 +116,7 @@ def test_sim_node_rejects_bad_torque_commands(nodes, probe):
     sim = nodes('balbot_sim.sim_node')
     probe.subscribe('diagnostics', DiagnosticArray, qos=10)
     torque = probe.node.create_publisher(JointState, 'wheel_torque', qos_profile_sensor_data)
-    assert wait_until(lambda: torque.get_subscription_count() > 0)
+    wait_until(lambda: torque.get_subscription_count() > 0, 15.0, 'sim_node subscribed to wheel_torque')
     bad = JointState(name=['left_wheel_joint', 'right_wheel_joint'], effort=[math.inf, 0.0])
     unnamed = JointState(name=['wheel'], effort=[0.01])
     # Finite but absurd: ±1.7e308 N·m once overflowed the actuator lag to NaN and crashed the node.
@@ -139,7 +134,7 @@ def test_sim_node_rejects_bad_torque_commands(nodes, probe):
         counts = [int(values.get(f'rejected_torque_{reason}', 0)) for reason in ('names', 'not_finite', 'implausible')]
         return min(counts) >= 3
 
-    assert wait_until(rejected_all, timeout=20.0)
+    wait_until(rejected_all, 20.0, 'sim_node counting every kind of bad torque')
     values = latest_values(probe, 'balbot_sim')
     assert all(int(values[f'rejected_torque_{reason}']) <= sent for reason in ('names', 'not_finite', 'implausible'))
     assert values['applied_torque'] == '0'
@@ -150,7 +145,7 @@ def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):
     controller = nodes('balbot_controller.lqr_node', params={'autostart': True})
     probe.subscribe('wheel_torque', JointState)
     state = probe.node.create_publisher(JointState, 'state', qos_profile_sensor_data)
-    assert wait_until(lambda: state.get_subscription_count() > 0, timeout=30.0)
+    wait_until(lambda: state.get_subscription_count() > 0, 30.0, 'lqr_node subscribed to state')
     tilted = JointState(name=['wheel', 'pitch'], position=[0.0, math.radians(2.0)], velocity=[0.0, 0.0])
     publishing = threading.Event()
     publishing.set()
@@ -164,7 +159,8 @@ def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):
     publisher = threading.Thread(target=keep_publishing)
     publisher.start()
     try:
-        assert wait_until(lambda: any(m.effort[0] != 0.0 for _, m in probe.received('wheel_torque')))
+        wait_until(lambda: any(m.effort[0] != 0.0 for _, m in probe.received('wheel_torque')), 15.0,
+                   'a non-zero torque')
         assert controller.stop() == 0
         time.sleep(0.3)
     finally:

@@ -10,6 +10,7 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import Imu, JointState
 
 from balbot_analysis.bag_io import read_bag, recover
+from balbot_node.client import wait_until
 
 RECORDER = 'balbot_analysis.recorder_node'
 RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -26,18 +27,9 @@ def known_imu(i):
     return message
 
 
-def wait_until(condition, timeout=20.0, what='condition'):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        time.sleep(0.05)
-    raise TimeoutError(f'{what} not met within {timeout} s')
-
-
 def publish_known(probe, topic, count, qos=RELIABLE, period=0.002):
     publisher = probe.node.create_publisher(Imu, topic, qos)
-    wait_until(lambda: publisher.get_subscription_count() >= 1, what=f'recorder subscribed to {topic}')
+    wait_until(lambda: publisher.get_subscription_count() >= 1, 20.0, f'recorder subscribed to {topic}')
     for i in range(count):
         publisher.publish(known_imu(i))
         time.sleep(period)
@@ -91,7 +83,7 @@ def test_topics_that_appear_later_are_recorded_best_effort_too(nodes, probe, tmp
     recorder = start_recorder(nodes, output, discovery_period=0.2)
     time.sleep(2.0)  # the recorder has looked at the graph several times before joint_states exists
     joints = probe.node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
-    wait_until(lambda: joints.get_subscription_count() >= 1, what='recorder subscribed to joint_states')
+    wait_until(lambda: joints.get_subscription_count() >= 1, 20.0, 'recorder subscribed to joint_states')
     for i in range(50):
         joints.publish(JointState(name=['left_wheel_joint', 'right_wheel_joint'], position=[0.01 * i, -0.01 * i]))
         time.sleep(0.005)
@@ -131,7 +123,7 @@ def test_killed_mid_stream_keeps_a_clean_prefix(nodes, probe, tmp_path):
     output = tmp_path / 'bag'
     recorder = start_recorder(nodes, output, flush_period=0.1, discovery_period=0.2)
     publisher = probe.node.create_publisher(Imu, 'imu/data_raw', RELIABLE)
-    wait_until(lambda: publisher.get_subscription_count() >= 1, what='recorder subscribed')
+    wait_until(lambda: publisher.get_subscription_count() >= 1, 20.0, 'recorder subscribed')
     for i in range(600):
         publisher.publish(known_imu(i))
         if i == 400:
