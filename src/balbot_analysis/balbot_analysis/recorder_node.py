@@ -21,12 +21,12 @@ Parameters (all read-only after start):
 SIGINT or SIGTERM closes the bag (summary and ``metadata.yaml``). A bad
 ``--params-file`` or parameter is one line on stderr and exit code 1.
 
-The node spins on rclpy's EventsExecutor through
-:func:`balbot_model.shutdown.spin_until_stopped`, as the other balbot nodes
-do: rclpy's default executor rebuilds its wait set in Python for every
-message and cost 270-290 µs of CPU per recorded message at the twin's ~1200
-messages/s, against 73-81 µs now and 62-67 µs for a raw subscriber that does
-nothing (``bench/bench_recorder.py``).
+The node runs through :func:`balbot_node.runtime.run_node`, every balbot
+node's ``main()``, on rclpy's EventsExecutor: rclpy's default executor
+rebuilds its wait set in Python for every message and cost 240-290 µs of
+CPU per recorded message at the twin's ~1200 messages/s, against 45-81 µs
+now and 50-67 µs for a raw subscriber that does nothing
+(``bench/bench_recorder.py``).
 
 Log time is the receive time on the node's clock, read in the
 subscription callback. With ``use_sim_time`` false (the default) that clock
@@ -38,17 +38,11 @@ does.
 """
 
 import importlib
-import re
-import sys
 import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
-from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -57,13 +51,12 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
 
 from balbot_analysis.bag_io import BagError, qos_profile
 from balbot_analysis.recording import BALBOT_TOPICS, Recording, check_period, default_output_path, subscription_policy
 from balbot_model.health import to_diagnostic_status
-from balbot_model.shutdown import spin_until_stopped, stop_on_signals
+from balbot_node.runtime import run_node
 
 #: Subscription history depth: room for bursts while the bag writes [messages].
 QUEUE_DEPTH = 100
@@ -184,49 +177,8 @@ def _header(node):
 
 
 def main(args=None):
-    try:
-        _init(args)
-    except RuntimeError as error:  # rclpy's RCLError: a params file missing or not parseable, bad --ros-args
-        print(f'recorder_node: cannot start: {_one_line(error)}', file=sys.stderr)
-        return 1
-    stop_on_signals()
-    try:
-        node = RecorderNode()
-    except (BagError, ValueError, ParameterException) as error:
-        print(f'recorder_node: {_one_line(error)}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    try:
-        spin_until_stopped(EventsExecutor(), node, rclpy.ok)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
-
-
-def _init(args):
-    """``rclpy.init`` without rclpy's signal handlers (:mod:`balbot_model.shutdown`).
-
-    rcl logs its own "Failed to parse global arguments" line before raising;
-    that logger is silenced meanwhile, so the caller's line is the only one.
-    A ``--log-level rcl:=...`` given on the command line still applies.
-    """
-    level = rclpy.logging.get_logger_level('rcl')
-    rclpy.logging.set_logger_level('rcl', LoggingSeverity.FATAL)
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    finally:
-        if rclpy.logging.get_logger_level('rcl') == LoggingSeverity.FATAL:
-            rclpy.logging.set_logger_level('rcl', level)
-
-
-def _one_line(error):
-    """An rcl error message on one line, without the C source locations rcl appends."""
-    return re.sub(r'\s*,?\s*at \S+\.c:\d+', '', ' '.join(str(error).split())).strip()
+    run_node('recorder_node', RecorderNode, args, RecorderNode.close, start_errors=(BagError,))
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    main()

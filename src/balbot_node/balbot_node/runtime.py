@@ -12,27 +12,29 @@ One runner, so that every node behaves the same at its edges:
 - the node spins on rclpy's EventsExecutor (README, "Nodes of the closed loop").
 """
 
+import re
 import sys
 
 __all__ = ['run_node']
 
 
-def run_node(name, factory, args=None, release=None):
+def run_node(name, factory, args=None, release=None, start_errors=()):
     """Run the node ``factory()`` builds; ``name`` prefixes the one-line error on a bad start.
 
     :param release: called with the node after the spin, before it is destroyed.
+    :param start_errors: exception types besides ValueError and rclpy's ParameterException that mean
+        a bad configuration (the recorder's BagError: an output path that exists).
     :returns: never; exits with status 0, or 1 after a bad start.
     """
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
-    from rclpy.signals import SignalHandlerOptions
 
     from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        _init(rclpy, args)
     except Exception as error:  # rclpy raises its C layer's RCLError for a bad --params-file
         sys.exit(f'{name}: cannot start: {_one_line(error)}')
     stop_on_signals()
@@ -43,7 +45,7 @@ def run_node(name, factory, args=None, release=None):
         spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as error:  # a bad parameter value or type
+    except (ValueError, ParameterException, *start_errors) as error:  # a bad parameter value or type
         print(f'{name}: bad parameter: {_one_line(error)}', file=sys.stderr)
         status = 1
     finally:
@@ -55,5 +57,25 @@ def run_node(name, factory, args=None, release=None):
     sys.exit(status)
 
 
+def _init(rclpy, args):
+    """``rclpy.init`` without rclpy's signal handlers (:mod:`balbot_model.shutdown`).
+
+    rcl logs its own "Failed to parse global arguments" line before raising;
+    that logger is silenced meanwhile, so the caller's line is the only one.
+    A ``--log-level rcl:=...`` given on the command line still applies.
+    """
+    from rclpy.logging import LoggingSeverity, get_logger_level, set_logger_level
+    from rclpy.signals import SignalHandlerOptions
+
+    level = get_logger_level('rcl')
+    set_logger_level('rcl', LoggingSeverity.FATAL)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    finally:
+        if get_logger_level('rcl') == LoggingSeverity.FATAL:
+            set_logger_level('rcl', level)
+
+
 def _one_line(error):
-    return ' '.join(str(error).split())
+    """An error message on one line, without the C source locations rcl appends."""
+    return re.sub(r'\s*,?\s*at \S+\.c:\d+', '', ' '.join(str(error).split())).strip()
