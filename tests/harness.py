@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import Imu, JointState
 
 from balbot_node.client import GraphClient, wait_until
 from balbot_node.processes import NodeProcess  # noqa: F401  (re-exported for tests)
@@ -131,6 +132,26 @@ class SteadyPublisher:
         return self.sent[-1] if self.sent else None
 
 
+# --- hand-made samples ----------------------------------------------------------
+def imu_message(seconds, rate_y=0.0, accel=(0.0, 0.0, 9.81)):
+    """An IMU sample stamped ``seconds``: at rest and level unless told otherwise."""
+    message = Imu()
+    message.header.stamp.sec, message.header.stamp.nanosec = int(seconds), int((seconds % 1) * 1e9)
+    message.angular_velocity.y = rate_y
+    message.linear_acceleration.x, message.linear_acceleration.y, message.linear_acceleration.z = accel
+    return message
+
+
+def wheels_message(seconds, angle=0.2):
+    """Both wheels at ``angle`` [rad], at rest, stamped ``seconds``."""
+    message = JointState()
+    message.header.stamp.sec, message.header.stamp.nanosec = int(seconds), int((seconds % 1) * 1e9)
+    message.name = ['left_wheel_joint', 'right_wheel_joint']
+    message.position = [angle, angle]
+    message.velocity = [0.0, 0.0]
+    return message
+
+
 # --- the closed loop: watching it, waiting on it, on the twin's own clock --------
 def stamp(message):
     """A message's header stamp [s]."""
@@ -139,8 +160,6 @@ def stamp(message):
 
 def watch_loop(probe):
     """Subscribe to everything the loop tests look at."""
-    from sensor_msgs.msg import Imu, JointState
-
     for topic, kind in (('sim/state', JointState), ('state', JointState), ('imu/data_raw', Imu),
                         ('wheel_torque', JointState)):
         probe.subscribe(topic, kind)

@@ -11,6 +11,7 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu, JointState
 
 from balbot_node.client import wait_until
+from harness import imu_message, wheels_message
 
 
 def latest_values(probe, hardware_id, timeout=15.0):
@@ -24,23 +25,6 @@ def latest_values(probe, hardware_id, timeout=15.0):
         return None
 
     return wait_until(newest, timeout, f'diagnostics from {hardware_id}')
-
-
-def imu_message(seconds, rate_y=0.0, accel=(0.0, 0.0, 9.81)):
-    message = Imu()
-    message.header.stamp.sec, message.header.stamp.nanosec = int(seconds), int((seconds % 1) * 1e9)
-    message.angular_velocity.y = rate_y
-    message.linear_acceleration.x, message.linear_acceleration.y, message.linear_acceleration.z = accel
-    return message
-
-
-def wheels_message(seconds, angle=0.2):
-    message = JointState()
-    message.header.stamp.sec, message.header.stamp.nanosec = int(seconds), int((seconds % 1) * 1e9)
-    message.name = ['left_wheel_joint', 'right_wheel_joint']
-    message.position = [angle, angle]
-    message.velocity = [0.0, 0.0]
-    return message
 
 
 def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):

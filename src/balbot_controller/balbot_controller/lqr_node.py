@@ -48,7 +48,7 @@ from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.linearization import linearize
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
-from balbot_node.qos import SENSOR_DATA
+from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
 
@@ -99,7 +99,7 @@ class LqrNode(Node):
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
         self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
-        self.create_subscription(JointState, interface.TOPIC_STATE, self.on_state, SENSOR_DATA)
+        self.create_subscription(JointState, interface.TOPIC_STATE, self.on_state, SENSOR_STREAM)
         self.create_service(SetBool, interface.SERVICE_ENABLE, self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         # Restarted by every state, so it fires only when a state is LATE_FACTOR periods late, never on time;

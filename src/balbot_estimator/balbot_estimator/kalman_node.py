@@ -36,7 +36,7 @@ from balbot_model.motor import GearedMotor
 from balbot_node.cdr_input import copy_header, create_cdr_subscription
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
-from balbot_node.qos import SENSOR_DATA
+from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
 
@@ -100,9 +100,9 @@ class KalmanNode(Node):
 
         self.state_pub = self.create_publisher(JointState, interface.TOPIC_STATE, SENSOR_DATA)
         self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_FILTERED, SENSOR_DATA)
-        create_cdr_subscription(self, Imu, interface.TOPIC_IMU_RAW, self.on_imu, SENSOR_DATA,
+        create_cdr_subscription(self, Imu, interface.TOPIC_IMU_RAW, self.on_imu, SENSOR_STREAM,
                                 lambda error: self.health.reject('imu_undecodable'))
-        self.create_subscription(JointState, interface.TOPIC_JOINT_STATES, self.on_joints, SENSOR_DATA)
+        self.create_subscription(JointState, interface.TOPIC_JOINT_STATES, self.on_joints, SENSOR_STREAM)
         self.create_service(Trigger, interface.SERVICE_ESTIMATOR_RESET, self.on_reset)
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: estimator',
                                                 interface.HARDWARE_ESTIMATOR, self.refresh_diagnostics)

@@ -14,7 +14,15 @@ another program reads back (the readiness contract,
 QoS, as plain data (:mod:`balbot_node.qos` makes rclpy profiles of them):
 the sensor and command topics use :data:`QOS_SENSOR_DATA` (rclpy's
 ``qos_profile_sensor_data``: best effort, keep last 5, volatile), because a
-late sample is worth less than the next one; ``diagnostics`` uses
+late sample is worth less than the next one. The loop's readers, the
+estimator (``imu/data_raw``, ``joint_states``) and the controller
+(``state``), use :data:`QOS_SENSOR_STREAM`, the same but keep last
+:data:`STREAM_DEPTH`: the filter integrates every sample and the controller
+answers every state, so a short stall of their process must not drop any (at
+1 kHz five samples are 5 ms, and a loaded two-core machine stalls a process
+longer than that). The command sinks keep depth 5: only the newest torque
+matters to a motor. Depth is not part of QoS matching, so every reader
+matches the same publishers. ``diagnostics`` uses
 :data:`QOS_DIAGNOSTICS` (reliable, keep last 10), because a reader must not
 miss a fault report.
 """
@@ -27,7 +35,7 @@ __all__ = [
     'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER',
     'KEY_CALIBRATING', 'KEY_ARMED', 'KEY_FALLEN', 'KEY_HELD', 'KEY_ANSWERED_COMMANDS', 'KEY_REALTIME',
     'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES',
-    'QOS_SENSOR_DATA', 'QOS_DIAGNOSTICS',
+    'QOS_SENSOR_DATA', 'QOS_SENSOR_STREAM', 'STREAM_DEPTH', 'QOS_DIAGNOSTICS',
 ]
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
@@ -63,4 +71,8 @@ KEY_LATENCY_MAX = 'latency_max'
 KEY_LATENCY_SAMPLES = 'latency_samples'
 
 QOS_SENSOR_DATA = {'reliability': 'best_effort', 'history': 'keep_last', 'depth': 5, 'durability': 'volatile'}
+# 50 ms at 1 kHz, the controller's whole bridge (hold 20 ms + ramp 30 ms): a reader stalled longer has lost the
+# loop anyway; 250 ms at 200 Hz, the estimator's max_sample_gap.
+STREAM_DEPTH = 50
+QOS_SENSOR_STREAM = {**QOS_SENSOR_DATA, 'depth': STREAM_DEPTH}
 QOS_DIAGNOSTICS = {'reliability': 'reliable', 'history': 'keep_last', 'depth': 10, 'durability': 'volatile'}

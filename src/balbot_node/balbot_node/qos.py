@@ -4,7 +4,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from balbot_model import interface
 
-__all__ = ['profile', 'SENSOR_DATA', 'DIAGNOSTICS']
+__all__ = ['profile', 'SENSOR_DATA', 'SENSOR_STREAM', 'DIAGNOSTICS']
 
 _RELIABILITY = {'best_effort': ReliabilityPolicy.BEST_EFFORT, 'reliable': ReliabilityPolicy.RELIABLE}
 _HISTORY = {'keep_last': HistoryPolicy.KEEP_LAST, 'keep_all': HistoryPolicy.KEEP_ALL}
@@ -22,4 +22,5 @@ def profile(spec):
 
 
 SENSOR_DATA = profile(interface.QOS_SENSOR_DATA)
+SENSOR_STREAM = profile(interface.QOS_SENSOR_STREAM)
 DIAGNOSTICS = profile(interface.QOS_DIAGNOSTICS)
