@@ -38,7 +38,9 @@ last hop ends in the probe: with the loop under SCHED_FIFO and the probe at
 normal priority, that hop measures how long the probe's process waits for a
 core, not the loop.
 
-All use ``qos_profile_sensor_data``. A probe node in this process
+All publish with ``qos_profile_sensor_data``; the relays also read with it
+(the floor as issue 6 defined it), the balbot nodes read the loop with keep
+last 50 (``interface.QOS_SENSOR_STREAM``). A probe node in this process
 subscribes to the first topic (``imu/data_raw`` or ``relay/imu``) and the
 last (``wheel_torque`` or ``relay/end``) and matches them by header stamp,
 which both chains carry. Times come from DDS, not from the probe's
