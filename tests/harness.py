@@ -103,6 +103,12 @@ def wait_for_status(probe, node_name, predicate, timeout=15.0, what='diagnostics
     return wait_until(matching, timeout, missing)
 
 
+
+def wait_for_count(probe, node_name, key, at_least, timeout=15.0):
+    """Wait until the diagnostics value ``key`` of ``node_name`` (a count) is ``at_least``; returns the status."""
+    return wait_for_status(probe, node_name, lambda s: int(values(s).get(key, 0)) >= at_least, timeout,
+                           f'{node_name} counting {at_least} x {key}')
+
 class SteadyPublisher:
     """Publishes ``make()`` on ``topic`` at ``rate`` from a thread until stopped; remembers each send time."""
 

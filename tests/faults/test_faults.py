@@ -42,6 +42,7 @@ from harness import (
     stamp,
     twin_time,
     values,
+    wait_for_count,
     wait_for_loop,
     wait_for_status,
     wait_until,
@@ -71,9 +72,7 @@ class Loop:
     def counted(self, node, reason, at_least=1):
         """Until ``node`` has counted ``at_least`` rejections for ``reason``; returns the count."""
         key = f'rejected_{reason}'
-        status = wait_for_status(self.probe, node, lambda s: int(values(s).get(key, 0)) >= at_least,
-                                 what=f'{node} counting {at_least} x {reason}')
-        return int(values(status)[key])
+        return int(values(wait_for_count(self.probe, node, key, at_least))[key])
 
     def assert_alive(self, *processes):
         for process in processes or self.processes:
@@ -251,6 +250,5 @@ def test_a_short_estimator_stall_is_bridged(loop):
     loop.kalman.process.send_signal(signal.SIGSTOP)
     time.sleep(0.03)  # the fault: a 30 ms stall (less than the 50 ms the bridge covers)
     loop.kalman.process.send_signal(signal.SIGCONT)
-    wait_for_status(loop.probe, 'lqr_node', lambda s: int(values(s).get('bridged_outputs', 0)) > bridged_before,
-                    what='lqr_node bridging the gap')
+    wait_for_count(loop.probe, 'lqr_node', 'bridged_outputs', bridged_before + 1)
     loop.assert_survived()

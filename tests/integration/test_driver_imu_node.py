@@ -14,7 +14,7 @@ import yaml
 from sensor_msgs.msg import Imu
 
 from balbot_driver.emulators.mpu6050_emulator import read_log
-from harness import level, values, wait_for_status, wait_until, watch_diagnostics
+from harness import level, values, wait_for_count, wait_for_status, wait_until, watch_diagnostics
 
 NODE = 'balbot_driver.imu_node'
 NAME = 'imu_under_test'  # not imu_node: the robot's /**/imu_node section would override -p
@@ -115,7 +115,7 @@ def test_io_errors_are_retried_and_no_bad_sample_is_published(nodes, probe, tmp_
     good = {n for n in range(numbers[0], numbers[-1] + 1) if n % 100 not in failing}
     assert len(good) > 250 and numbers[-1] - numbers[0] > 200  # at least two rounds of failures in view
     assert len(set(numbers) & good) >= 0.95 * len(good)  # the rest arrived (best-effort DDS may drop a few)
-    status = wait_for_status(probe, NAME, lambda s: int(values(s).get('rejected_io_error', 0)) >= 12, what='count')
+    status = wait_for_count(probe, NAME, 'rejected_io_error', 12)
     assert level(status) == 1  # rejections are a warning; the node keeps going
     assert node.stop() == 0
     reads = [entry for entry in read_log(log) if entry['op'] == 'burst_read']

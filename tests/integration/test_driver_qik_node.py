@@ -21,6 +21,7 @@ from harness import (
     SteadyPublisher,
     level,
     values,
+    wait_for_count,
     wait_for_status,
     wait_until,
     watch_diagnostics,
@@ -167,7 +168,7 @@ def test_non_finite_torque_brakes_at_once_and_is_counted(nodes, probe, qik_emula
     wait_until(lambda: emulator.motor_state() == ((0, False), (0, False)), timeout=2.0, what='brake on NaN')
     time.sleep(0.3)
     assert emulator.motor_state() == ((0, False), (0, False))  # NaN keeps arriving: stays braked
-    status = wait_for_status(probe, NAME, lambda s: int(values(s).get('rejected_non_finite_effort', 0)) > 5)
+    status = wait_for_count(probe, NAME, 'rejected_non_finite_effort', 6)
     assert level(status) == 1
     effort[0] = 0.01
     wait_until(lambda: driven(emulator), what='driven again')

@@ -11,7 +11,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from balbot_analysis.bag_io import read_bag, recover
 from balbot_node.client import wait_until
-from harness import values, wait_for_status, watch_diagnostics
+from harness import wait_for_count, watch_diagnostics
 
 RECORDER = 'balbot_analysis.recorder_node'
 # Deeper than any burst a test sends: a writer's keep-last history would drop what a stalled recorder has not
@@ -45,9 +45,7 @@ def start_recorder(nodes, output, **params):
 
 def wait_until_flushed(probe, topic, count):
     """Until recorder_node's diagnostics say ``count`` messages of ``topic`` are flushed to the bag."""
-    key = f'messages/{topic}'  # counted at each flush: what the key says is on disk
-    wait_for_status(probe, 'recorder', lambda s: int(values(s).get(key, 0)) >= count, 30.0,
-                    f'{count} messages of /{topic} flushed')
+    wait_for_count(probe, 'recorder', f'messages/{topic}', count, 30.0)  # counted at each flush: on disk
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
