@@ -122,6 +122,27 @@ def test_io_errors_are_retried_and_no_bad_sample_is_published(nodes, probe, tmp_
     assert {entry['number'] % 100 for entry in reads if not entry['ok']} == failing
 
 
+
+def test_a_read_slower_than_max_read_time_is_dropped_as_late(nodes, probe, tmp_path):
+    """A read the host stalled in has no known latch time: never published, counted as late_read."""
+    samples = [[0, 0, 16384, 0, 0, 0, k] for k in range(1, 6001)]  # gyro z carries the read number + 1
+    slow = {20, 70}  # of every 100 reads
+    emulator, log = scenario(tmp_path, samples=samples, slow_reads=sorted(slow), fail_period=100,
+                             slow_read_time=0.02)  # 20 ms against max_read_time's 3 ms
+    probe.subscribe('imu/data_raw', Imu)
+    watch_diagnostics(probe)
+    node = nodes(NODE, name=NAME, params=emulator)
+    wait_until(lambda: len(probe.received('imu/data_raw')) > 300, what='300 samples')
+    numbers = {round(gyro_z_index(message)) - 1 for _, message in probe.received('imu/data_raw')}
+    assert not slow & {number % 100 for number in numbers}  # nothing was published for a slow read
+    assert len({n for n in numbers if n % 100 in (19, 21, 69, 71)}) >= 4  # their neighbours were
+    status = wait_for_count(probe, NAME, 'rejected_late_read', 4)
+    assert level(status) == 1  # a warning: the node keeps going
+    assert int(values(status).get('rejected_io_error', 0)) == 0  # a stall is not a bus fault
+    assert node.stop() == 0
+    reads = [entry for entry in read_log(log) if entry['op'] == 'burst_read']
+    assert all(entry['ok'] for entry in reads)
+
 def test_sustained_failure_is_an_error_state_then_set_up_again(nodes, probe, tmp_path):
     emulator, log = scenario(tmp_path, bus_down=[[0.5, 4.0]])  # long enough for 1 Hz diagnostics to see it
     probe.subscribe('imu/data_raw', Imu)

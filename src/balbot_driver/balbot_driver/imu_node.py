@@ -5,6 +5,14 @@ rate [rad/s] and specific force including gravity [m/s²] in ``frame_id``,
 ``orientation_covariance[0] = -1`` (no orientation), diagonal covariances
 from parameters, stamped at the read. And ``diagnostics`` at 1 Hz.
 
+The stamp is taken just before the burst read; the chip latches its data
+registers when the read starts on the bus. A read that takes longer than
+``max_read_time`` (the host stalled in it or before it reached the bus) is
+counted as ``late_read`` and not published, since nobody can say when its
+data were latched; so a published stamp is off by less than
+``max_read_time``. (A 14-byte burst takes about 1.5 ms at the Raspberry
+Pi's default 100 kHz, 0.4 ms at 400 kHz.)
+
 Start-up: open the bus, check WHO_AM_I, reset, wake on the gyro clock,
 configure ranges, DLPF and sample-rate divider, read them back. Then one
 14-byte burst read per sample at ``rate``. With ``calibration_samples`` > 0
@@ -90,6 +98,8 @@ class ImuNode(Node):
         )
         self.io_error_timeout = declare(self, 'io_error_timeout', 0.5, 'failing reads before an error and re-setup [s]',
                                         low=0.0, high=math.inf)
+        self.max_read_time = declare(self, 'max_read_time', 0.003, 'a burst read taking longer is dropped as '
+                                     'late_read: its stamp would be off by more [s]', low=0.0001, high=1.0)
         self.use_emulator = declare(self, 'bus_emulator', False, 'test only: use the emulated register file')
         self.scenario = declare(self, 'emulator_scenario', '', 'test only: YAML arguments of the emulator')
 
@@ -198,6 +208,7 @@ class ImuNode(Node):
 
     def read_and_publish(self, now):
         stamp = self.get_clock().now()
+        started = monotonic()
         try:
             sample = self.chip.read_sample()
         except OSError as error:
@@ -207,6 +218,9 @@ class ImuNode(Node):
         self.failing_since = None
         if self.health.fault is not None:
             self.health.clear_fault()
+        if monotonic() - started > self.max_read_time:
+            self.health.reject('late_read')  # the bus worked: a stall, not a fault
+            return
         self.health.record('temperature_c', sample.temperature)
         if not self.calibration.done:
             self.calibrate(sample.angular_velocity)

@@ -14,8 +14,9 @@ like the chip on a Linux i2c-dev bus:
 
 Switches inject faults: ``fail_reads`` makes given burst reads (numbered
 from 0, counting failed ones; modulo ``fail_period`` if that is given) raise
-OSError 5 (EIO) and lose that sample;
-``bus_down`` makes every transaction fail during [start, stop) seconds
+OSError 5 (EIO) and lose that sample; ``slow_reads`` (numbered the same
+way) take ``slow_read_time`` seconds, as a read does when the host stalls
+in it; ``bus_down`` makes every transaction fail during [start, stop) seconds
 after the first burst read. ``log`` names a JSON-lines file of all writes
 and burst reads, so a test in another process can check what the driver did.
 
@@ -44,7 +45,9 @@ class Mpu6050Emulator:
     :param absent: no chip at all: every transaction NACKs.
     :param samples: raw (ax, ay, az, temp, gx, gy, gz) int16 tuples, cycled.
     :param fail_reads: burst-read numbers that fail (ints or [first, stop) pairs).
-    :param fail_period: if given, read n fails when n % fail_period is in fail_reads.
+    :param fail_period: if given, read n fails when n % fail_period is in fail_reads (slow_reads alike).
+    :param slow_reads: burst-read numbers that take ``slow_read_time``, as fail_reads.
+    :param slow_read_time: how long a slow read takes [s].
     :param bus_down: [(start, stop)] seconds after the first burst read when everything fails.
     :param log: path of a JSON-lines transaction log, or None.
     :param clock: time source [s].
@@ -58,6 +61,8 @@ class Mpu6050Emulator:
         samples=((0,) * 7,),
         fail_reads=(),
         fail_period=None,
+        slow_reads=(),
+        slow_read_time=0.0,
         bus_down=(),
         log=None,
         clock=time.monotonic,
@@ -70,6 +75,8 @@ class Mpu6050Emulator:
             raise ValueError('samples must be a non-empty list of 7 raw values (ax ay az temp gx gy gz)')
         self.fail_reads = _expand(fail_reads)
         self.fail_period = fail_period
+        self.slow_reads = _expand(slow_reads)
+        self.slow_read_time = float(slow_read_time)
         self.bus_down = [tuple(window) for window in bus_down]
         self.clock = clock
         self.burst_reads = 0
@@ -126,9 +133,10 @@ class Mpu6050Emulator:
         self.burst_reads += 1
         if self.streaming_since is None:
             self.streaming_since = self.clock()
+        numbered = number % self.fail_period if self.fail_period else number
         try:
             self._transaction(i2c_addr)
-            if (number % self.fail_period if self.fail_period else number) in self.fail_reads:
+            if numbered in self.fail_reads:
                 self._fail(errno.EIO)
         except OSError:
             self._record(op='burst_read', number=number, ok=False)
@@ -136,6 +144,8 @@ class Mpu6050Emulator:
         if not self.asleep:
             sample = self.samples[number % len(self.samples)]
             self.registers[reg.ACCEL_XOUT_H : reg.ACCEL_XOUT_H + reg.DATA_BLOCK_LENGTH] = struct.pack('>7h', *sample)
+        if numbered in self.slow_reads:
+            time.sleep(self.slow_read_time)
         self._record(op='burst_read', number=number, ok=True, asleep=self.asleep)
         return list(self.registers[reg.ACCEL_XOUT_H : reg.ACCEL_XOUT_H + reg.DATA_BLOCK_LENGTH])
 
