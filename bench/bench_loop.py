@@ -53,9 +53,12 @@ callbacks, so its own executor adds nothing:
   time of the first: three hops, the third into the probe, where sim_node
   (or the source) receives the same sample in parallel.
 
-Lost samples are first-topic samples without a matching last-topic sample.
-Publication sequence numbers tell samples the probe itself missed apart from
-samples the chain lost; sensor ticks the source skipped (its timer late by
+Lost samples are first-topic samples without a matching last-topic sample
+that the chain provably never sent: publication sequence numbers show where
+the probe itself missed last-topic messages, and a sample whose answer could
+be one of those (its stamp between the two answers around such a gap;
+answers come in stamp order) is counted as *unknown*, not lost. Sensor ticks
+the source skipped (its timer late by
 more than half a period) show as stamp gaps and are reported apart. The
 probe makes the sensor and torque publishers serve one more reader in all
 graphs alike.
@@ -424,6 +427,29 @@ def sequence_gaps(sequences):
     return int(np.sum(steps[steps > 1] - 1))
 
 
+def probe_gap_windows(last, answered):
+    """Stamp intervals (lo, hi) in which the probe itself missed last-topic messages.
+
+    ``last`` are the last topic's records, ``answered`` the stamps among them that answer a
+    first-topic sample. Answers come in stamp order (each node takes its input in order), so
+    answers the probe missed between two it received carry stamps strictly between those two;
+    bridged outputs (other stamps) are skipped as brackets.
+    """
+    by_sequence = sorted(last, key=lambda record: record[3])
+    windows, previous_answer, gap_open = [], None, False
+    for before, after in zip([None, *by_sequence], by_sequence, strict=False):
+        if before is not None and after[3] - before[3] > 1:
+            gap_open = True
+        if after[0] in answered:
+            if gap_open:
+                windows.append((previous_answer if previous_answer is not None else -math.inf, after[0]))
+                gap_open = False
+            previous_answer = after[0]
+    if gap_open:
+        windows.append((previous_answer if previous_answer is not None else -math.inf, math.inf))
+    return windows
+
+
 def percentiles_ms(values_ns):
     values = np.asarray(values_ns, dtype=float) * 1e-6
     if values.size == 0:
@@ -442,11 +468,15 @@ def analyse_round(first, last, rate):
     last_by_stamp = {}
     for stamp, written, received, _ in last:
         last_by_stamp.setdefault(stamp, (written, received))
-    to_torque, round_trip, lost = [], [], 0
+    windows = probe_gap_windows(last, {stamp for stamp, *_ in first} & last_by_stamp.keys())
+    to_torque, round_trip, lost, unknown = [], [], 0, 0
     for stamp, written, _, _ in first:
         match = last_by_stamp.get(stamp)
         if match is None:
-            lost += 1
+            if any(lo < stamp < hi for lo, hi in windows):
+                unknown += 1  # its answer may be one of those the probe missed
+            else:
+                lost += 1
             continue
         to_torque.append(match[0] - written)
         round_trip.append(match[1] - written)
@@ -457,6 +487,7 @@ def analyse_round(first, last, rate):
         'samples': len(first),
         'samples_sent': max(published) - min(published) + 1 if published else 0,
         'lost_samples': lost,
+        'unknown_samples': unknown,
         'probe_missed_first': sequence_gaps(published) if published else 0,
         'probe_missed_last': sequence_gaps([sample[3] for sample in last]) if last else 0,
         'last_without_first': sum(1 for stamp, *_ in last if stamps.size and stamps[0] <= stamp <= stamps[-1]
@@ -466,8 +497,8 @@ def analyse_round(first, last, rate):
     }
 
 
-COUNTS = ('samples', 'samples_sent', 'lost_samples', 'probe_missed_first', 'probe_missed_last', 'last_without_first',
-          'sensor_ticks_skipped', 'duplicate_sensor_stamps')
+COUNTS = ('samples', 'samples_sent', 'lost_samples', 'unknown_samples', 'probe_missed_first', 'probe_missed_last',
+          'last_without_first', 'sensor_ticks_skipped', 'duplicate_sensor_stamps')
 
 
 def us_per_sample(cpu_s, samples):
@@ -504,6 +535,7 @@ def summarize(rounds, rate, duration):
                  'round_trip_p99_ms': percentiles_ms(a['round_trip'])['p99'],
                  'round_trip_max_ms': percentiles_ms(a['round_trip'])['max'],
                  'sensor_to_torque_p99_ms': percentiles_ms(a['to_torque'])['p99'], 'lost_samples': a['lost_samples'],
+                 'unknown_samples': a['unknown_samples'],
                  'cpu_us_per_sample': us_per_sample(r['cpu_s'], a['samples_sent'])}
         if r['watched']:
             entry['watched'] = r['watched']
@@ -535,7 +567,8 @@ def add_ratios(row):
 def headline(results):
     """{rate: {twin graph: {p99 sensor-to-torque / relays_events', lost samples}}}."""
     return {rate: {graph: {'p99_ratio_to_events_floor': row[graph]['p99_ratio_to_events_floor']['sensor_to_torque'],
-                           'lost_samples': row[graph]['lost_samples']}
+                           'lost_samples': row[graph]['lost_samples'],
+                           'unknown_samples': row[graph]['unknown_samples']}
                    for graph in TWINS if 'p99_ratio_to_events_floor' in row.get(graph, {})}
             for rate, row in results.items()}
 
@@ -549,7 +582,8 @@ def ratio_text(summary, name):
 
 def print_table(results):
     print(f'{"rate":>5} {"graph":>13} {"to torque p50/p99/max ms":>26} {"round trip p50/p99/max ms":>27} '
-          f'{"lost":>5} {"skipped":>7} {"p99 ratio to events floor":>25} {"to default floor":>16} {"twin":>5}')
+          f'{"lost":>5} {"unknown":>7} {"skipped":>7} {"p99 ratio to events floor":>25} {"to default floor":>16} '
+          f'{"twin":>5}')
     for rate, row in results.items():
         for graph in (g for g in GRAPHS if g in row):
             r = row[graph]
@@ -559,7 +593,7 @@ def print_table(results):
             twin_text = ('fell' if any(t.get('fallen') == 'True' for t in twins) else 'up') if twins else ''
             print(f'{rate:>5} {graph:>13} {fmt(t["p50"]):>8}/{fmt(t["p99"])}/{fmt(t["max"])} '
                   f'{fmt(rt["p50"]):>10}/{fmt(rt["p99"])}/{fmt(rt["max"])} {r["lost_samples"]:>5} '
-                  f'{r["sensor_ticks_skipped"]:>7} '
+                  f'{r["unknown_samples"]:>7} {r["sensor_ticks_skipped"]:>7} '
                   f'{ratio_text(r, "p99_ratio_to_events_floor") if twin else "":>25} '
                   f'{ratio_text(r, "p99_ratio_to_default_floor") if twin else "":>16} {twin_text:>5}')
     print('(p99 ratios over the floor\'s in the same run: sensor-to-torque (round trip); '
