@@ -123,16 +123,14 @@ def test_a_stalled_reader_loses_no_sample_of_a_burst(nodes, probe):
     def now():
         return probe.node.get_clock().now().nanoseconds * 1e-9
 
-    sent = set()
-    for _ in range(400):  # stamped now, as a driver does, until lqr_node answers: the chain is discovered
+    sent, deadline = set(), time.monotonic() + 30.0
+    while not stamps('wheel_torque') & sent:  # stamped now, as a driver does, until lqr_node answers one
+        # (discovery between kalman_node and lqr_node can take seconds on a loaded machine)
+        assert time.monotonic() < deadline, (f'lqr_node answered none of {len(sent)} paced samples in 30 s '
+                                             f'({len(stamps("state"))} states from kalman_node)')
         seconds = now()
         sent.add(publish(seconds))
-        if stamps('wheel_torque') & sent:
-            break
         time.sleep(0.005)
-    else:
-        raise AssertionError(f'lqr_node answered none of {len(sent)} paced samples '
-                             f'({len(stamps("state"))} states from kalman_node)')
 
     # The burst goes on from the last paced stamp: a longer gap (max_sample_gap) would restart the filter.
     burst_stamps = [seconds + (k + 1) * 0.001 for k in range(BURST)]
