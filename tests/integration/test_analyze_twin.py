@@ -163,9 +163,9 @@ def test_recorded_twin_run_analysis_matches_the_test(twin_run, tmp_path):
     assert summary['saturation']['saturated_samples'] == sum(saturated)
     assert summary['saturation']['saturated_share'] == pytest.approx(np.mean(saturated), abs=1e-12)
 
-    # Latency of the torques that answer a state sample: log time minus the carried stamp.
-    state_stamps = {stamp_ns(m) for _, m in recorded['state']}
-    delays = [(log - stamp_ns(m)) * 1e-9 for log, m in recorded['wheel_torque'] if stamp_ns(m) in state_stamps]
+    # Latency of the run's torques that answer a state sample: log time minus the carried stamp.
+    delays = [(log - stamp_ns(m)) * 1e-9 for log, m in recorded['wheel_torque']
+              if stamp_ns(m) >= release and stamp_ns(m) in answered]
     latency = summary['latency']
     assert latency['samples'] == len(delays)
     assert latency['sensor_to_torque_p50_s'] == pytest.approx(np.median(delays), rel=1e-9)

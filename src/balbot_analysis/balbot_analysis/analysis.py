@@ -25,8 +25,10 @@ Choices, stated once:
   θ_acc = atan2(−a_x, a_z) of ``imu/data_raw``, each against ``sim/state``
   interpolated at their stamps.
 - Sensor-to-torque latency: log time of ``wheel_torque`` minus its header
-  stamp, over torques whose stamp is that of a ``state`` sample (the
-  watchdog's zero torques carry their own time and are left out). Log time
+  stamp, over the run's torques whose stamp is that of a ``state`` sample
+  (the watchdog's zero torques carry their own time and are left out; so
+  are answers before the run, as while the twin is held, which is also
+  when lqr_node's own figures, since it was enabled, leave them out). Log time
   is the recorder's receive time, so the figure includes one DDS hop to the
   recorder. The loop's own latency, without that hop, is lqr_node's
   (``controller_*``): state stamp to its torque, every answered state since
@@ -112,7 +114,7 @@ def analyse(bag, options, required=()):
         'tilt': _tilt(series, t0_ns, start_ns, options, curves),
         'saturation': _saturation(series, t0_ns, start_ns, options, curves),
         'estimator': _estimator(series, t0_ns, curves),
-        'latency': {**_latency(series), **_controller_latency(bag, options.namespace)},
+        'latency': {**_latency(series, start_ns), **_controller_latency(bag, options.namespace)},
         'streams': _streams(bag),
     }
     return Analysis(summary, curves)
@@ -242,13 +244,13 @@ def control_outputs(series):
     return np.isin(torque.stamp_ns, estimate.stamp_ns)
 
 
-def _latency(series):
+def _latency(series, start_ns):
     torque = series.get(TORQUE)
     if torque is None:
         return {'skipped': f'no {TORQUE} in the bag'}
-    answers = control_outputs(series)
+    answers = control_outputs(series) & (torque.stamp_ns >= start_ns)
     if not answers.any():
-        return {'skipped': f'no {TORQUE} stamp matches a {ESTIMATE} stamp'}
+        return {'skipped': f'no {TORQUE} stamp in the run matches a {ESTIMATE} stamp'}
     result = metrics.latency(torque.log_ns[answers], torque.stamp_ns[answers])
     if not 0.0 <= result['p50'] <= PLAUSIBLE_LATENCY:
         return {'skipped': f'header stamps are not on the recorder clock (median log - stamp {result["p50"]:.3g} s)'}

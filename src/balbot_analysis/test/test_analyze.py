@@ -59,9 +59,10 @@ def joints(stamp_ns, names, position=(), velocity=(), effort=()):
 class Run:
     """A 6 s balancing run at 200 Hz: θ decays from 5° as a damped cosine, after ``hold`` s held at 5°."""
 
-    def __init__(self, seed=1, hold=0.0):
+    def __init__(self, seed=1, hold=0.0, late_while_held=()):
         rng = np.random.default_rng(seed)
         self.hold = hold
+        self.late_while_held = set(late_while_held)  # samples whose torque is logged 250 ms late
         self.t = np.arange(int((hold + DURATION) * RATE)) / RATE
         free = np.maximum(self.t - hold, 0.0)
         self.theta = math.radians(5.0) * np.exp(-free / 0.4) * np.cos(2 * math.pi * 1.5 * free)
@@ -110,7 +111,7 @@ class Run:
                 torque = self.torque[i]
                 bag.write_message(
                     '/wheel_torque',
-                    stamp + LATENCY_NS,
+                    stamp + LATENCY_NS + (250_000_000 if i in self.late_while_held else 0),
                     joints(stamp, ('left_wheel_joint', 'right_wheel_joint'), effort=(torque, torque)),
                 )
 
@@ -221,7 +222,7 @@ def test_run_start_and_settling_follow_the_torque(tmp_path, run):
 
 def test_run_starts_when_the_held_twin_is_released(tmp_path):
     """The controller already pushes against the hand; the run starts when the twin moves."""
-    held = Run(hold=1.0)
+    held = Run(hold=1.0, late_while_held=range(150, 200))  # a backlog answered late, before the release
     held.write(tmp_path / 'held', 'mcap')
     summary = analyse(read_bag(tmp_path / 'held'), options()).summary
     released = held.t >= 1.0
@@ -230,6 +231,9 @@ def test_run_starts_when_the_held_twin_is_released(tmp_path):
     assert summary['tilt']['samples'] == released.sum()
     saturated = np.abs(held.torque[released]) >= MAX_TORQUE
     assert summary['saturation']['saturated_share'] == pytest.approx(saturated.mean())
+    latency = summary['latency']  # the run's answers only, as lqr_node's own figures since it was enabled
+    assert latency['samples'] == released.sum()
+    assert latency['sensor_to_torque_max_s'] == pytest.approx(LATENCY_NS * 1e-9, abs=1e-9)
 
 
 def test_estimate_only_bag_uses_state_and_skips_rmsd(tmp_path, run):
