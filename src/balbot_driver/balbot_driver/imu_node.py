@@ -207,8 +207,7 @@ class ImuNode(Node):
             ) from error
 
     def read_and_publish(self, now):
-        stamp = self.get_clock().now()
-        started = monotonic()
+        stamp = self.get_clock().now()  # ``now`` was read just before it: the late check spans stamp and read
         try:
             sample = self.chip.read_sample()
         except OSError as error:
@@ -218,7 +217,7 @@ class ImuNode(Node):
         self.failing_since = None
         if self.health.fault is not None:
             self.health.clear_fault()
-        if monotonic() - started > self.max_read_time:
+        if monotonic() - now > self.max_read_time:
             self.health.reject('late_read')  # the bus worked: a stall, not a fault
             return
         self.health.record('temperature_c', sample.temperature)
