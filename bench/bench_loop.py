@@ -436,17 +436,17 @@ def probe_gap_windows(last, answered):
     bridged outputs (other stamps) are skipped as brackets.
     """
     by_sequence = sorted(last, key=lambda record: record[3])
-    windows, previous_answer, gap_open = [], None, False
+    windows, previous_answer, gap_open = [], -math.inf, False
     for before, after in zip([None, *by_sequence], by_sequence, strict=False):
         if before is not None and after[3] - before[3] > 1:
             gap_open = True
         if after[0] in answered:
             if gap_open:
-                windows.append((previous_answer if previous_answer is not None else -math.inf, after[0]))
+                windows.append((previous_answer, after[0]))
                 gap_open = False
             previous_answer = after[0]
     if gap_open:
-        windows.append((previous_answer if previous_answer is not None else -math.inf, math.inf))
+        windows.append((previous_answer, math.inf))
     return windows
 
 
