@@ -17,6 +17,17 @@ real-time guidance ("Understanding real-time programming", ros2_control's
   spinning workers on two cores starve the node's own thread for good (a
   run-time LQR redesign hung lqr_node that way). The loop's matrices are
   2×2 to 4×4: threads buy nothing there;
+- :func:`freeze_start_up_objects` takes what a node built at start-up out
+  of Python's cyclic garbage collector (``gc.freeze``). A node imports
+  rclpy, numpy, scipy, filterpy or python-control: 30 000-125 000 objects
+  that every full collection walks, and a full collection comes within
+  the first minute whatever the node does. Measured in a 1 kHz run of the
+  main job on the project's two-core machine, it took 14-17 ms in
+  sim_node, 39-49 ms in kalman_node and 61-67 ms in lqr_node: that long
+  the node heard nothing, so lqr_node dropped the states beyond its
+  50-deep queue, and on the robot its watchdog could not have bridged the
+  gap either (it runs in the same thread). Every balbot node calls it
+  (:func:`balbot_node.runtime.run_node`), FIFO or not;
 - it never raises: without the privilege (an ordinary user with no
   ``rtprio`` limit) the node runs on as before and reports why.
 
@@ -29,12 +40,13 @@ them from a systemd unit with ``LimitRTPRIO=98`` and ``LimitMEMLOCK=infinity``
 
 import ctypes
 import ctypes.util
+import gc
 import os
 from dataclasses import dataclass
 
 import threadpoolctl
 
-__all__ = ['RealtimeResult', 'request_realtime']
+__all__ = ['RealtimeResult', 'freeze_start_up_objects', 'request_realtime']
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
@@ -79,6 +91,18 @@ def request_realtime(priority, lock_memory=True):
         if not locked:
             problems.append(f'mlockall refused ({why})')
     return RealtimeResult(scheduling, locked, '; '.join(problems))
+
+
+def freeze_start_up_objects():
+    """Move every object alive now into the collector's permanent generation; returns how many.
+
+    A full collection first, so that start-up garbage is freed, not kept for good. Objects made
+    later are collected as before; the frozen ones are never walked again (Python's ``gc.freeze``,
+    meant for this: long-lived start-up state).
+    """
+    gc.collect()
+    gc.freeze()
+    return gc.get_freeze_count()
 
 
 def _threads():

@@ -36,3 +36,31 @@ def test_fifo_for_every_thread_and_single_threaded_blas_or_a_reason():
 def test_priority_zero_asks_for_nothing():
     result = child(0)
     assert result['scheduling'] == 'SCHED_OTHER' and not result['granted'] and result['fifo_threads'] == 0
+
+
+FREEZE_CHILD = """
+import gc, json, weakref
+import numpy, scipy.linalg  # start-up state of the size a node has
+from balbot_model.realtime import freeze_start_up_objects
+class Box:
+    pass
+garbage = Box(); garbage.me = garbage  # a cycle only the collector frees
+gone = weakref.ref(garbage); del garbage
+frozen = freeze_start_up_objects()
+later = Box(); later.me = later
+later_gone = weakref.ref(later); del later
+walked = len(gc.get_objects())  # what a full collection walks now
+gc.collect()
+print(json.dumps({'frozen': frozen, 'freeze_count': gc.get_freeze_count(), 'walked': walked,
+                  'start_up_garbage_freed': gone() is None, 'later_garbage_freed': later_gone() is None}))
+"""
+
+
+def test_start_up_objects_are_frozen_out_of_the_collector_and_later_garbage_still_collected():
+    output = subprocess.run([sys.executable, '-c', FREEZE_CHILD], capture_output=True, text=True, timeout=60,
+                            check=True).stdout
+    result = json.loads(output.strip().splitlines()[-1])
+    assert result['frozen'] == result['freeze_count'] > 20_000  # numpy and scipy alone
+    assert result['walked'] < result['frozen'] / 100  # a full collection no longer walks them
+    assert result['start_up_garbage_freed'], 'start-up garbage was frozen, not freed'
+    assert result['later_garbage_freed'], 'the collector no longer frees what is made after the freeze'

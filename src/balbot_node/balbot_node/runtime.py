@@ -12,7 +12,10 @@ One runner, so that every node behaves the same at its edges:
 - the process ends within ``STOP_DEADLINE`` of the signal even if the
   middleware's teardown hangs: with status 0 if the release was done, else 1;
   a release still running (a bag being closed) gets more time, never cut;
-- the node spins on rclpy's EventsExecutor (README, "Nodes of the closed loop").
+- the node spins on rclpy's EventsExecutor (README, "Nodes of the closed loop"),
+  with what it built at start-up frozen out of the garbage collector
+  (:func:`balbot_model.realtime.freeze_start_up_objects`: otherwise its first
+  full collection stops it for up to 67 ms).
 """
 
 import re
@@ -34,6 +37,7 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
 
+    from balbot_model.realtime import freeze_start_up_objects
     from balbot_model.shutdown import exit_when_stop_stalls, spin_until_stopped, stop_on_signals
 
     try:
@@ -48,6 +52,7 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
     status = 0
     try:
         node = factory()
+        freeze_start_up_objects()
         spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
