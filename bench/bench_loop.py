@@ -2,7 +2,7 @@
 
     ./balbot run python bench/bench_loop.py [--rates 200 500 1000] [--duration 20] [--rounds 2]
                                             [--graphs relays relays_events balbot main_job]
-                                            [--realtime {on,off}] [--held] [--dump DIR]
+                                            [--realtime {on,off,twin-off}] [--held] [--dump DIR]
                                             [--out bench/results/loop.json]
 
 For each sensor rate, in one run, alternating for ``--rounds`` rounds of
@@ -81,7 +81,10 @@ each twin round records:
   (``KEY_REALTIME``). ``--realtime off`` starts them with
   ``realtime_priority:=0`` (``-p <node>:realtime_priority:=0``: no
   SCHED_FIFO, no mlockall), so the same benchmark measures the loop both
-  ways; ``on`` (the default) leaves ``config/balbot.yaml``'s priorities.
+  ways; ``on`` (the default) leaves ``config/balbot.yaml``'s priorities;
+  ``twin-off`` starts only sim_node at normal priority, kalman_node and
+  lqr_node under SCHED_FIFO as on the robot (where the drivers' own work
+  is small and the twin's physics and three publishes are not there).
   The probe, the relays and the recorder always run at normal priority.
 
 Per-node CPU: each process's user + system CPU seconds over the window
@@ -105,6 +108,7 @@ import numpy as np
 from machine import machine_description, sleep_overshoot
 
 from balbot_model import interface
+from balbot_model.realtime import freeze_start_up_objects
 from balbot_node.errors import GraphError, NotReadyError
 from balbot_node.share import robot_file
 
@@ -230,14 +234,18 @@ def start_relays(rate, executor='default', **_):
             for name, params in chain}
 
 
-def start_twin(rate, realtime=True, **_):
+REALTIME_MODES = ('on', 'off', 'twin-off')
+
+
+def start_twin(rate, realtime='on', **_):
     """sim_node → kalman_node → lqr_node → sim_node, the twin held (its default) until released."""
     from balbot_node.processes import NodeProcess
 
     def scheduling(node):
         # Scoped to the node: a bare `-p realtime_priority:=0` lands in "/**", which the robot file's
         # "/**/<node>" entry overrides (rclpy applies the matching entries in order, the file's first).
-        return {} if realtime else {f'{node}:realtime_priority': 0}
+        normal = realtime == 'off' or (realtime == 'twin-off' and node == 'sim_node')
+        return {f'{node}:realtime_priority': 0} if normal else {}
 
     sim = {'rate': float(rate), 'physics_rate': float(max(1000, rate)),
            'initial_state': [0.0, math.radians(2.0), 0.0, 0.0], **scheduling('sim_node')}
@@ -248,7 +256,7 @@ def start_twin(rate, realtime=True, **_):
                                     params_file=PARAMS_FILE)}
 
 
-def start_main_job(rate, realtime=True, scratch=None, **_):
+def start_main_job(rate, realtime='on', scratch=None, **_):
     """``./balbot twin``'s graph: the twin's loop plus the recorder, started first as twin_demo does."""
     from balbot_node.processes import NodeProcess
 
@@ -329,7 +337,7 @@ def steal_seconds():
     return int(fields[8]) / os.sysconf('SC_CLK_TCK')
 
 
-def run_graph(graph, rate, duration, held=False, realtime=True):
+def run_graph(graph, rate, duration, held=False, realtime='on'):
     """Start a graph, wait until it runs, record ``duration`` s; returns the round's records."""
     spec = GRAPHS[graph]
     watch = {topic: message_type(kind) for topic, kind in spec.get('watch', {}).items()}
@@ -357,6 +365,9 @@ def run_graph(graph, rate, duration, held=False, realtime=True):
             interface.KEY_LATENCY_SAMPLES) if diagnostics else None
         cpu_before = {name: cpu_seconds(p.process.pid) for name, p in processes.items()}
         steal_before = steal_seconds()
+        # As every node does before it spins: a full collection walking the bench's own objects once held
+        # the probe's thread for 0.7 s, so the probe missed torques and counted their samples unknown.
+        freeze_start_up_objects()
         probe.recording.update(first=True, last=True)
         time.sleep(duration)
         probe.recording['first'] = False
@@ -632,9 +643,9 @@ def main(argv=None):
     parser.add_argument('--dump', type=Path, help='also save the raw probe records (.npz) here')
     parser.add_argument('--held', action='store_true',
                         help='keep the twin held (no dynamics): the controller still answers every sample')
-    parser.add_argument('--realtime', choices=('on', 'off'), default='on',
-                        help='off starts sim_node, kalman_node and lqr_node with realtime_priority 0 '
-                             '(default on: config/balbot.yaml\'s SCHED_FIFO priorities)')
+    parser.add_argument('--realtime', choices=REALTIME_MODES, default='on',
+                        help='off starts sim_node, kalman_node and lqr_node with realtime_priority 0, twin-off '
+                             'sim_node alone (default on: config/balbot.yaml\'s SCHED_FIFO priorities)')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -653,7 +664,7 @@ def main(argv=None):
                 for graph in args.graphs:
                     print(f'[bench_loop] {graph} at {rate:g} Hz for {args.duration:g} s, round {index + 1} '
                           f'(load {os.getloadavg()[0]:.2f})', flush=True)
-                    rounds[graph].append(run_graph(graph, rate, args.duration, args.held, args.realtime == 'on'))
+                    rounds[graph].append(run_graph(graph, rate, args.duration, args.held, args.realtime))
                     if args.dump is not None:
                         args.dump.mkdir(parents=True, exist_ok=True)
                         np.savez(args.dump / f'{graph}_{rate:g}_{index}.npz',

@@ -13,7 +13,10 @@ Three of these stand in for sim_node → kalman_node → lqr_node → sim_node:
 Same QoS as the balbot graph (``qos_profile_sensor_data``). ``executor``
 picks the executor: ``default`` is ``rclpy.spin``'s SingleThreadedExecutor
 (the floor the issue asks for), ``events`` the EventsExecutor the balbot
-nodes spin on (the floor with their executor). Started by bench_loop as
+nodes spin on (the floor with their executor). As every balbot node, a relay
+freezes its start-up objects out of the garbage collector before it spins
+(:func:`balbot_model.realtime.freeze_start_up_objects`), so that the floor
+and the nodes are measured alike. Started by bench_loop as
 ``python -m bench.relay_node --ros-args -p rate:=... -p input:=... -p output:=... -p executor:=...``.
 """
 
@@ -24,6 +27,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Imu
 
+from balbot_model.realtime import freeze_start_up_objects
 from balbot_model.shutdown import spin_until_stopped
 
 
@@ -56,6 +60,7 @@ def main(args=None):
     rclpy.init(args=args)
     try:
         node = RelayNode()
+        freeze_start_up_objects()  # as balbot_node.runtime.run_node does for every balbot node
         if node.executor_name == 'default':
             rclpy.spin(node)
         else:
