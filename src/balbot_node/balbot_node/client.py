@@ -14,7 +14,11 @@ import time
 
 from balbot_node.errors import GraphError
 
-__all__ = ['GraphClient', 'wait_until']
+__all__ = ['GraphClient', 'READ_RESEND', 'wait_until']
+
+# A read of the graph (list, describe or get parameters) is sent again after this long without an
+# answer [s]: see GraphClient.call's resend_after.
+READ_RESEND = 1.0
 
 
 def wait_until(condition, timeout=15.0, what='condition'):
@@ -66,22 +70,31 @@ class GraphClient:
                 # failed the loop benchmark's sim/release, 10 s after the monitor closed).
                 continue
 
-    def call(self, service_type, name, request, timeout=10.0):
-        """Call service ``name``; returns the response.
+    def call(self, service_type, name, request, timeout=10.0, resend_after=None):
+        """Call service ``name``; returns the response (the first answer, if the request went out again).
 
+        :param resend_after: only for a request that may be answered twice (a read): send it again
+            each time this many seconds pass without an answer. ``wait_for_service`` sees the server,
+            but a server that takes the request before its response writer has matched this new
+            client's reader drops the answer (rmw_fastrtps: "failed to send response (timeout)"). Under
+            load that once lost a parameter read, and the caller waited out its whole timeout.
         :raises GraphError: no such service within ``timeout`` [s], or no answer within it.
         """
         client = self.node.create_client(service_type, name)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise GraphError(f'service {self.resolve(name)} is not available (is its node running?)')
-            future = client.call_async(request)
-            deadline = time.monotonic() + timeout
-            while not future.done():
-                if time.monotonic() > deadline:
-                    raise GraphError(f'service {self.resolve(name)} did not answer within {timeout:g} s')
+            futures = [client.call_async(request)]
+            start = time.monotonic()
+            while not (answered := [future for future in futures if future.done()]):
+                waited = time.monotonic() - start
+                if waited > timeout:
+                    raise GraphError(f'service {self.resolve(name)} did not answer within {timeout:g} s'
+                                     + (f' ({len(futures)} requests sent)' if len(futures) > 1 else ''))
+                if resend_after is not None and waited >= resend_after * len(futures):
+                    futures.append(client.call_async(request))
                 time.sleep(0.005)
-            return future.result()
+            return answered[0].result()
         finally:
             self.node.destroy_client(client)
 
@@ -97,12 +110,21 @@ class GraphClient:
 
         return self.call(SetBool, name, SetBool.Request(data=value), timeout)
 
+    def list_parameters(self, node_name, timeout=10.0):
+        """Names of all parameters declared on node ``node_name``."""
+        from rcl_interfaces.srv import ListParameters
+
+        response = self.call(ListParameters, f'{node_name}/list_parameters', ListParameters.Request(), timeout,
+                             READ_RESEND)
+        return list(response.result.names)
+
     def describe_parameters(self, node_name, names, timeout=10.0):
         """rcl_interfaces/ParameterDescriptor of each of ``names`` on node ``node_name``."""
         from rcl_interfaces.srv import DescribeParameters
 
         request = DescribeParameters.Request(names=list(names))
-        return list(self.call(DescribeParameters, f'{node_name}/describe_parameters', request, timeout).descriptors)
+        return list(self.call(DescribeParameters, f'{node_name}/describe_parameters', request, timeout,
+                              READ_RESEND).descriptors)
 
     def get_parameters(self, node_name, names, timeout=10.0):
         """{name: Python value} of ``names`` on ``node_name``; an undeclared one is None."""
@@ -110,7 +132,7 @@ class GraphClient:
         from rclpy.parameter import parameter_value_to_python
 
         response = self.call(GetParameters, f'{node_name}/get_parameters', GetParameters.Request(names=list(names)),
-                             timeout)
+                             timeout, READ_RESEND)
         return {name: parameter_value_to_python(value) for name, value in zip(names, response.values, strict=True)}
 
     def set_parameters(self, node_name, values, timeout=10.0):

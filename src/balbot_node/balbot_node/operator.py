@@ -256,14 +256,10 @@ def cmd_set(client, arguments):
 
 
 def cmd_describe(client, arguments):
-    from rcl_interfaces.srv import ListParameters
-
     path, name = _node(arguments.node)
     parameters = list(arguments.params)
     if not parameters:
-        response = _reach(name, lambda: client.call(ListParameters, f'{path}/list_parameters',
-                                                    ListParameters.Request(), arguments.timeout), arguments.timeout)
-        parameters = sorted(response.result.names)
+        parameters = sorted(_reach(name, lambda: client.list_parameters(path, arguments.timeout), arguments.timeout))
         if not parameters:
             return f'{name}: no parameters'
     descriptors = _describe(client, path, name, parameters, arguments.timeout)
