@@ -57,7 +57,9 @@ Lost samples are first-topic samples without a matching last-topic sample
 that the chain provably never sent: publication sequence numbers show where
 the probe itself missed last-topic messages, and a sample whose answer could
 be one of those (its stamp between the two answers around such a gap;
-answers come in stamp order) is counted as *unknown*, not lost. Sensor ticks
+answers come in stamp order) is counted as *unknown*, not lost. Answers
+are kept from before the window opens, so that the window's first samples
+cannot lose theirs to the opening (:class:`ProbeRecords`). Sensor ticks
 the source skipped (its timer late by
 more than half a period) show as stamp gaps and are reported apart. The
 probe makes the sensor and torque publishers serve one more reader in all
@@ -127,6 +129,44 @@ LOOP_NODES = {interface.HARDWARE_SIM: 'sim_node', interface.HARDWARE_ESTIMATOR: 
 RECORDER_HARDWARE = 'bag'  # recorder_node's diagnostics hardware_id
 
 
+class ProbeRecords:
+    """What the probe keeps of each message it takes, and the measurement window.
+
+    Last-topic answers are kept from the start, not from the window's
+    opening. The probe takes its two queues one after the other, so a window
+    opened between those takes, or while a backlog drains, kept samples taken
+    just after the opening and dropped their answers taken just before it:
+    such samples counted as lost. In three lossy 1 kHz main-job runs traced
+    with ftrace, the lost samples were the window's first 11, 23 and 60 while
+    lqr_node ran normally. Answers from before the window are only matched
+    against, never counted: ``analyse_round`` starts from the first topic.
+    """
+
+    def __init__(self):
+        self.recording = {'first': False, 'last': True}
+        self.samples = {'first': [], 'last': []}
+        self.counts = {'first': 0, 'last': 0}
+
+    def open_window(self):
+        self.recording['first'] = True
+
+    def close_window(self):
+        """No more first-topic samples; answers are still kept (the DRAIN after the window)."""
+        self.recording['first'] = False
+
+    def stop(self):
+        self.recording['last'] = False
+
+    def take(self, key, serialized, info):
+        self.counts[key] += 1
+        if self.recording[key]:
+            # CDR: a 4-byte encapsulation header, then header.stamp as int32 sec, uint32 nanosec.
+            sec = int.from_bytes(serialized[4:8], 'little', signed=True)
+            nanosec = int.from_bytes(serialized[8:12], 'little')
+            self.samples[key].append((sec * 1_000_000_000 + nanosec, info['source_timestamp'],
+                                      info['received_timestamp'], info['publication_sequence_number']))
+
+
 class LoopProbe:
     """Records (stamp, write time, reception time, sequence) of two topics, by DDS timestamps.
 
@@ -152,9 +192,7 @@ class LoopProbe:
         }
         self.watching = {topic: self.node.create_subscription(kind, topic, lambda _: None, qos, raw=True)
                          for topic, kind in (watch or {}).items()}
-        self.recording = {'first': False, 'last': False}
-        self.samples = {'first': [], 'last': []}
-        self.counts = {'first': 0, 'last': 0}
+        self.records = ProbeRecords()
         self.watched = dict.fromkeys(self.watching, 0)
         self.running = True
         self.thread = threading.Thread(target=self.poll, daemon=True)
@@ -171,19 +209,12 @@ class LoopProbe:
     def drain(self, key, subscription):
         with subscription.handle:
             while (taken := subscription.handle.take_message(subscription.msg_type, True)) is not None:
-                serialized, info = taken
-                self.counts[key] += 1
-                if self.recording[key]:
-                    # CDR: a 4-byte encapsulation header, then header.stamp as int32 sec, uint32 nanosec.
-                    sec = int.from_bytes(serialized[4:8], 'little', signed=True)
-                    nanosec = int.from_bytes(serialized[8:12], 'little')
-                    self.samples[key].append((sec * 1_000_000_000 + nanosec, info['source_timestamp'],
-                                              info['received_timestamp'], info['publication_sequence_number']))
+                self.records.take(key, *taken)
 
     def count(self, topic, subscription):
         with subscription.handle:
             while subscription.handle.take_message(subscription.msg_type, True) is not None:
-                if self.recording['first']:
+                if self.records.recording['first']:
                     self.watched[topic] += 1
 
     def close(self):
@@ -293,12 +324,12 @@ def wait_for_relays(probe, processes):
 
     def running_or_dead():
         dead[:] = [p for p in processes if not p.alive()]
-        return bool(dead) or probe.counts['last'] >= RELAYS_RUNNING
+        return bool(dead) or probe.records.counts['last'] >= RELAYS_RUNNING
 
     logs = ', '.join(str(p.log_path) for p in processes)
     try:
         wait_until(running_or_dead, STARTUP_TIMEOUT,
-                   lambda: f'relay chain did not run: {probe.counts["last"]} of {RELAYS_RUNNING} on relay/end')
+                   lambda: f'relay chain did not run: {probe.records.counts["last"]} of {RELAYS_RUNNING} on relay/end')
     except TimeoutError as error:
         raise NotReadyError(f'{error}; node logs: {logs}') from None
     if dead:
@@ -368,16 +399,17 @@ def run_graph(graph, rate, duration, held=False, realtime='on'):
         # As every node does before it spins: a full collection walking the bench's own objects once held
         # the probe's thread for 0.7 s, so the probe missed torques and counted their samples unknown.
         freeze_start_up_objects()
-        probe.recording.update(first=True, last=True)
+        probe.records.open_window()
         time.sleep(duration)
-        probe.recording['first'] = False
+        probe.records.close_window()
         cpu = {name: cpu_seconds(p.process.pid) - before for (name, p), before
                in zip(processes.items(), cpu_before.values(), strict=True)}
         steal = steal_seconds() - steal_before
         window_end = time.monotonic()
         time.sleep(DRAIN)
-        probe.recording['last'] = False
-        record = {'first': list(probe.samples['first']), 'last': list(probe.samples['last']), 'cpu_s': cpu,
+        probe.records.stop()
+        samples = probe.records.samples
+        record = {'first': list(samples['first']), 'last': list(samples['last']), 'cpu_s': cpu,
                   'watched': dict(probe.watched), 'load_average_before': round(load, 2), 'steal_s': round(steal, 2)}
         if diagnostics is not None:
             fresh = diagnostics.wait_newer(window_end, LOOP_NODES, DIAGNOSTICS_WAIT)
