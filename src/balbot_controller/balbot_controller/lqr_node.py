@@ -125,16 +125,16 @@ class LqrNode(Node):
         if output.reason == 'state_not_finite':
             self.health.reject('state_not_finite')
             return  # not an answer: the bridge goes on from the last good state
-        if self.controller.fallen and not was_fallen:
-            self.get_logger().error(f'fall detected at theta = {state[1]:.3f} rad: disarmed until re-enabled')
+        self.publish_torque(output.torque, message.header.stamp)  # first: the wheels wait for it, not the books
         now = self.now()
         self.bridge.feed(now, output.torque)
         if self.in_gap:  # the gap is over: back to firing only when a state is late
             self.in_gap = False
             self.watchdog_timer.timer_period_ns = self.late_period_ns
         self.watchdog_timer.reset()
-        self.publish_torque(output.torque, message.header.stamp)
         self.latency.add(now - (message.header.stamp.sec + message.header.stamp.nanosec * 1e-9))
+        if self.controller.fallen and not was_fallen:
+            self.get_logger().error(f'fall detected at theta = {state[1]:.3f} rad: disarmed until re-enabled')
         self.outputs += 1
         self.saturated += output.saturated
 
