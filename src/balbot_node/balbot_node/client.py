@@ -126,14 +126,19 @@ class GraphClient:
         return list(self.call(DescribeParameters, f'{node_name}/describe_parameters', request, timeout,
                               READ_RESEND).descriptors)
 
+    def parameter_values(self, node_name, names, timeout=10.0):
+        """rcl_interfaces/ParameterValue of each of ``names`` on node ``node_name`` (its ``type`` included)."""
+        from rcl_interfaces.srv import GetParameters
+
+        request = GetParameters.Request(names=list(names))
+        return list(self.call(GetParameters, f'{node_name}/get_parameters', request, timeout, READ_RESEND).values)
+
     def get_parameters(self, node_name, names, timeout=10.0):
         """{name: Python value} of ``names`` on ``node_name``; an undeclared one is None."""
-        from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
 
-        response = self.call(GetParameters, f'{node_name}/get_parameters', GetParameters.Request(names=list(names)),
-                             timeout, READ_RESEND)
-        return {name: parameter_value_to_python(value) for name, value in zip(names, response.values, strict=True)}
+        values = self.parameter_values(node_name, names, timeout)
+        return {name: parameter_value_to_python(value) for name, value in zip(names, values, strict=True)}
 
     def set_parameters(self, node_name, values, timeout=10.0):
         """Set {name: value} on ``node_name``; returns [(name, successful, reason)]."""

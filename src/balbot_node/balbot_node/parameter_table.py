@@ -187,17 +187,13 @@ def collect(params_file=None, timeout=60.0):
 
 
 def _ask(client, node, timeout):
-    from rcl_interfaces.srv import GetParameters
     from rclpy.parameter import parameter_value_to_python
-
-    from balbot_node.client import READ_RESEND
 
     names = sorted(name for name in client.list_parameters(node, timeout) if not _is_rclpy_own(name))
     descriptors = client.describe_parameters(node, names, timeout)
     # The type from the value, as ``ros2 param get`` shows it: a descriptor's type is whatever rclpy
     # last wrote into that object (one descriptor shared by several declarations gets the last type).
-    values = client.call(GetParameters, f'{node}/get_parameters', GetParameters.Request(names=names), timeout,
-                         READ_RESEND).values
+    values = client.parameter_values(node, names, timeout)
     return tuple(_parameter(name, descriptor, value.type, parameter_value_to_python(value))
                  for name, descriptor, value in zip(names, descriptors, values, strict=True))
 
