@@ -38,6 +38,46 @@ def test_priority_zero_asks_for_nothing():
     assert result['scheduling'] == 'SCHED_OTHER' and not result['granted'] and result['fifo_threads'] == 0
 
 
+LATENCY_CHILD = """
+import json, os, struct
+from balbot_model.realtime import CPU_LATENCY_DEVICE, request_realtime
+result = request_realtime({priority}, lock_memory=False, max_wakeup_latency={latency})
+held = [fd for fd in os.listdir('/proc/self/fd')
+        if os.path.realpath(f'/proc/self/fd/{{fd}}') == os.path.realpath(CPU_LATENCY_DEVICE)]
+try:  # the kernel's current limit: the smallest request any process holds [µs]
+    with open(CPU_LATENCY_DEVICE, 'rb') as device:
+        limit = struct.unpack('=i', device.read(4))[0]
+except OSError:
+    limit = None
+print(json.dumps({{'wakeup_latency': result.wakeup_latency, 'detail': result.detail, 'held_files': len(held),
+                   'limit_us': limit, 'described': result.describe()}}))
+"""
+
+
+def latency_child(priority, latency):
+    output = subprocess.run([sys.executable, '-c', LATENCY_CHILD.format(priority=priority, latency=latency)],
+                            capture_output=True, text=True, timeout=60, check=True).stdout
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def test_a_wakeup_limit_is_held_for_the_life_of_the_process_or_refused_with_a_reason():
+    result = latency_child(10, 123e-6)
+    if result['wakeup_latency'] is not None:
+        assert result['wakeup_latency'] == 123e-6 and 'CPU wake-up' not in result['detail']
+        assert result['held_files'] == 1, 'the request ends when its file is closed: it must stay open'
+        assert result['limit_us'] is not None and result['limit_us'] <= 123  # others may hold a stricter one
+        assert result['described'].endswith('CPU wake-up ≤ 123 µs')
+    else:  # no permission for the device (an ordinary user): it says why, and holds nothing
+        assert 'CPU wake-up limit refused' in result['detail'] and result['held_files'] == 0
+
+
+def test_no_wakeup_limit_without_a_priority_or_with_a_negative_latency():
+    for priority, latency in ((0, 0.0), (10, -1.0), (10, None)):
+        result = latency_child(priority, latency)
+        assert result['wakeup_latency'] is None and result['held_files'] == 0, (priority, latency)
+        assert 'CPU wake-up' not in result['described']
+
+
 FREEZE_CHILD = """
 import gc, json, weakref
 import numpy, scipy.linalg  # start-up state of the size a node has

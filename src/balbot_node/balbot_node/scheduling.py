@@ -1,9 +1,11 @@
 """A loop node's request for real-time scheduling, declared and reported the same way in every node.
 
-The OS side is :mod:`balbot_model.realtime`. Two read-only parameters:
+The OS side is :mod:`balbot_model.realtime`. Three read-only parameters:
 
 - ``realtime_priority`` (int, 0-99; 0 = off): SCHED_FIFO priority for all the node's threads;
-- ``lock_memory`` (bool): also ``mlockall`` the process (only when a priority is requested).
+- ``lock_memory`` (bool): also ``mlockall`` the process (only when a priority is requested);
+- ``max_wakeup_latency`` [s] (< 0 = no limit): also hold the kernel's CPU wake-up latency limit
+  (PM QoS) while the node runs (only when a priority is requested).
 
 What the node got goes into its diagnostics under ``realtime``; a refusal is
 logged once as a warning and the node runs on at normal priority.
@@ -17,13 +19,17 @@ __all__ = ['declare_realtime']
 
 
 def declare_realtime(node, health):
-    """Declare the two parameters, request what they ask for, record the result in ``health``."""
+    """Declare the three parameters, request what they ask for, record the result in ``health``."""
     priority = declare_parameter(node, 'realtime_priority', 0,
                                  'SCHED_FIFO priority of all threads, 1-99; 0 keeps normal scheduling', low=0, high=99)
     lock_memory = declare_parameter(node, 'lock_memory', True,
                                     'mlockall the process when a realtime_priority is requested')
-    result = request_realtime(priority, lock_memory)
-    health.record(KEY_REALTIME, result.scheduling + (', memory locked' if result.memory_locked else ''))
+    wakeup = declare_parameter(node, 'max_wakeup_latency', 0.0,
+                               'when a realtime_priority is requested: the longest an idle CPU may take to '
+                               'wake while the node runs (PM QoS); 0 the shallowest idle only, < 0 no limit',
+                               's', -1.0, 0.01)
+    result = request_realtime(priority, lock_memory, wakeup if priority > 0 else None)
+    health.record(KEY_REALTIME, result.describe())
     if priority > 0 and result.detail:
         node.get_logger().warning(f'real-time scheduling: {result.detail}; running on without it '
                                   '(README, "Real-time scheduling")')
