@@ -2,7 +2,8 @@
 
     ./balbot run python bench/bench_loop.py [--rates 200 500 1000] [--duration 20] [--rounds 2]
                                             [--graphs relays relays_events balbot main_job]
-                                            [--realtime {on,off,twin-off}] [--held] [--dump DIR]
+                                            [--realtime {on,off,twin-off}] [--bare-floor]
+                                            [--held] [--dump DIR]
                                             [--out bench/results/loop.json]
 
 For each sensor rate, in one run, alternating for ``--rounds`` rounds of
@@ -82,12 +83,21 @@ each twin round records:
 * ``realtime``: the scheduling sim_node, kalman_node and lqr_node report
   (``KEY_REALTIME``). ``--realtime off`` starts them with
   ``realtime_priority:=0`` (``-p <node>:realtime_priority:=0``: no
-  SCHED_FIFO, no mlockall), so the same benchmark measures the loop both
-  ways; ``on`` (the default) leaves ``config/balbot.yaml``'s priorities;
-  ``twin-off`` starts only sim_node at normal priority, kalman_node and
-  lqr_node under SCHED_FIFO as on the robot (where the drivers' own work
-  is small and the twin's physics and three publishes are not there).
-  The probe, the relays and the recorder always run at normal priority.
+  SCHED_FIFO, no mlockall, no CPU wake-up limit), so the same benchmark
+  measures the loop both ways; ``on`` (the default) leaves
+  ``config/balbot.yaml``'s priorities, with which each loop node also holds
+  the kernel's CPU wake-up limit of 0 while it runs (``max_wakeup_latency``,
+  README "Real-time scheduling"); ``twin-off`` starts only sim_node at
+  normal priority, kalman_node and lqr_node under SCHED_FIFO as on the
+  robot (where the drivers' own work is small and the twin's physics and
+  three publishes are not there). The probe, the relays and the recorder
+  always run at normal priority. The limit holds for every process while
+  it is held, so in the twin rounds the probe and the recorder wake as
+  fast as the loop; in a floor's round no loop node runs, so the bench
+  holds the same limit itself (``hold_wakeup_latency``; not with
+  ``--realtime off``, where no node holds one): the ratio is then the
+  loop's own cost against relays that wake as fast, not the idle states'
+  wake-up. ``--bare-floor`` runs the relays without it, as before.
 
 Per-node CPU: each process's user + system CPU seconds over the window
 divided by the samples sent in it (first-topic publication sequence
@@ -110,7 +120,7 @@ import numpy as np
 from machine import machine_description, sleep_overshoot
 
 from balbot_model import interface
-from balbot_model.realtime import freeze_start_up_objects
+from balbot_model.realtime import freeze_start_up_objects, hold_wakeup_latency
 from balbot_node.errors import GraphError, NotReadyError
 from balbot_node.share import robot_file
 
@@ -368,9 +378,22 @@ def steal_seconds():
     return int(fields[8]) / os.sysconf('SC_CLK_TCK')
 
 
-def run_graph(graph, rate, duration, held=False, realtime='on'):
+def can_hold_wakeup_limit():
+    """Whether this user may hold the CPU wake-up limit; if not, the loop nodes may not either."""
+    try:
+        os.close(hold_wakeup_latency(0.0))
+    except OSError as error:
+        print(f'[bench_loop] the relays run without a CPU wake-up limit: {error}', flush=True)
+        return False
+    return True
+
+
+def run_graph(graph, rate, duration, held=False, realtime='on', floor_wakeup_limit=False):
     """Start a graph, wait until it runs, record ``duration`` s; returns the round's records."""
     spec = GRAPHS[graph]
+    # The loop nodes hold a CPU wake-up limit of 0 while they run (README "Real-time scheduling");
+    # with floor_wakeup_limit the bench holds the same for a floor's round.
+    wakeup_limit = hold_wakeup_latency(0.0) if floor_wakeup_limit and not spec['twin'] else None
     watch = {topic: message_type(kind) for topic, kind in spec.get('watch', {}).items()}
     probe = LoopProbe(spec['first'], message_type('Imu'), spec['last'],
                       message_type('JointState' if spec['twin'] else 'Imu'), watch)
@@ -430,6 +453,8 @@ def run_graph(graph, rate, duration, held=False, realtime='on'):
             client.close()
         probe.close()
         scratch.cleanup()
+        if wakeup_limit is not None:
+            os.close(wakeup_limit)
 
 
 def twin_report(diagnostics):
@@ -678,10 +703,16 @@ def main(argv=None):
     parser.add_argument('--realtime', choices=REALTIME_MODES, default='on',
                         help='off starts sim_node, kalman_node and lqr_node with realtime_priority 0, twin-off '
                              'sim_node alone (default on: config/balbot.yaml\'s SCHED_FIFO priorities)')
+    parser.add_argument('--bare-floor', action='store_true',
+                        help='run the relays without the CPU wake-up limit the loop nodes hold (by default the '
+                             'bench holds it during their rounds, unless --realtime off)')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get('PYTHONPATH')]))
+
+    # The floor wakes as fast as the loop does: a limit held by loop nodes holds for every process.
+    floor_wakeup_limit = args.realtime != 'off' and not args.bare_floor and can_hold_wakeup_limit()
 
     import rclpy
 
@@ -696,7 +727,8 @@ def main(argv=None):
                 for graph in args.graphs:
                     print(f'[bench_loop] {graph} at {rate:g} Hz for {args.duration:g} s, round {index + 1} '
                           f'(load {os.getloadavg()[0]:.2f})', flush=True)
-                    rounds[graph].append(run_graph(graph, rate, args.duration, args.held, args.realtime))
+                    rounds[graph].append(run_graph(graph, rate, args.duration, args.held, args.realtime,
+                                                   floor_wakeup_limit))
                     if args.dump is not None:
                         args.dump.mkdir(parents=True, exist_ok=True)
                         np.savez(args.dump / f'{graph}_{rate:g}_{index}.npz',
@@ -715,6 +747,7 @@ def main(argv=None):
                 'duration_s': args.duration, 'rounds': args.rounds,
                 'twin': 'held' if args.held else 'released, balancing',
                 'realtime': args.realtime,
+                'floor_wakeup_limit': floor_wakeup_limit,
                 'headline': {'definition': 'p99 sensor-to-torque of the graph / p99 sensor-to-torque of '
                                            'relays_events in the same run, and the graph\'s lost samples '
                                            '(issue 14); results also give both ratios for the round trip and '
