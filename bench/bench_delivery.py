@@ -13,11 +13,7 @@ messages it received:
   same run;
 * **typed**: rclpy's default, the bytes converted into the Python message;
 * **raw + rosbags**: ``raw=True`` and the bytes decoded by rosbags
-  (:mod:`balbot_node.cdr_input`), what kalman_node does with ``imu/data_raw``;
-* **typed, spin_once**: typed, but the executor returns to Python after
-  every callback (``spin_once``), as the nodes spun before; the others run
-  callbacks ``SPIN_TIMEOUT`` at a time, as :func:`balbot_model.shutdown.spin_until_stopped`
-  does now. Its ratio to *typed* is that loop's cost per message.
+  (:mod:`balbot_node.cdr_input`), what kalman_node does with ``imu/data_raw``.
 
 For ``sensor_msgs/Imu`` and ``sensor_msgs/JointState``. It decides which
 inputs take the rosbags path: only where ``raw + rosbags`` is clearly below
@@ -38,14 +34,13 @@ TYPES = {
     'Imu': 'sensor_msgs.msg.Imu',
     'JointState': 'sensor_msgs.msg.JointState',
 }
-VARIANTS = ('raw', 'typed', 'raw_rosbags', 'typed_spin_once')
+VARIANTS = ('raw', 'typed', 'raw_rosbags')
 
 PUBLISHER = r'''
 import sys
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 from balbot_model.shutdown import spin_until_stopped, stop_on_signals
 
@@ -58,7 +53,7 @@ else:
     message = JointState(name=['left_wheel_joint', 'right_wheel_joint'], position=[0.1, 0.1], velocity=[0.2, 0.2])
 publisher = node.create_publisher(type(message), 'bench/delivery', qos_profile_sensor_data)
 node.create_timer(1.0 / rate, lambda: publisher.publish(message))
-spin_until_stopped(EventsExecutor(), node, rclpy.ok, Future)
+spin_until_stopped(EventsExecutor(), node, rclpy.ok)
 '''
 
 SUBSCRIBER = r'''
@@ -66,9 +61,7 @@ import json, sys, time
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
-from balbot_model.shutdown import SPIN_TIMEOUT
 from balbot_node.cdr_input import decoder
 
 kind, variant, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
@@ -85,26 +78,17 @@ else:
     def on_message(message):
         received[0] += 1
 node.create_subscription(message_type, 'bench/delivery', on_message, qos_profile_sensor_data,
-                         raw=variant not in ('typed', 'typed_spin_once'))
+                         raw=variant != 'typed')
 executor = EventsExecutor()
 executor.add_node(node)
-
-
-def spin():
-    if variant == 'typed_spin_once':  # one callback per return to Python, as the nodes spun before
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
-    else:  # a period at a time, as balbot_model.shutdown.spin_until_stopped does
-        executor.spin_until_future_complete(Future(), timeout_sec=SPIN_TIMEOUT)
-
-
 deadline = time.monotonic() + 30.0
 while received[0] < 1000:  # discovery, then a second of warm-up
-    spin()
+    executor.spin_once(timeout_sec=0.1)
     if time.monotonic() > deadline:
         sys.exit('no messages from the publisher within 30 s')
 cpu, count, end = time.process_time(), received[0], time.monotonic() + duration
 while time.monotonic() < end:
-    spin()
+    executor.spin_once(timeout_sec=0.1)
 print(json.dumps({'messages': received[0] - count, 'cpu_s': time.process_time() - cpu}))
 '''
 

@@ -25,7 +25,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.task import Future
 from sensor_msgs.msg import Imu
 
 from balbot_model.realtime import freeze_start_up_objects
@@ -65,7 +64,7 @@ def main(args=None):
         if node.executor_name == 'default':
             rclpy.spin(node)
         else:
-            spin_until_stopped(EventsExecutor(), node, rclpy.ok, Future)
+            spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

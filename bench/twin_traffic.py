@@ -31,7 +31,6 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 from sensor_msgs.msg import Imu, JointState
 
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
@@ -163,7 +162,7 @@ def main(args=None):
     try:
         if role == 'sink':
             sink = Sink()
-            spin_until_stopped(EventsExecutor(), sink, rclpy.ok, Future)
+            spin_until_stopped(EventsExecutor(), sink, rclpy.ok)
             print(f'received {json.dumps(sink.counts)}', flush=True)
         elif role == 'publish':
             publisher = Publisher()

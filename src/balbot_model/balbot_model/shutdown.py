@@ -8,20 +8,11 @@ signal_handler_options=SignalHandlerOptions.NO)`` and then
 :func:`stop_on_signals`; their spin loop is :func:`spin_until_stopped`, and
 after it returns they clean up with the context still alive.
 
-A signal only notes the request: the loop ends between two callbacks, at the
-end of the spin period the signal came in (at most ``SPIN_TIMEOUT`` later), so
-a callback (a torque computation, a serial write) is never cut off half-way,
+A signal only notes the request: the loop ends between two callbacks, so a
+callback (a torque computation, a serial write) is never cut off half-way,
 and an executor running callbacks from C++ (rclpy's EventsExecutor) never
 sees an exception it would log as fatal. The handlers are installed
 explicitly because a shell starts background jobs with SIGINT ignored.
-
-The executor runs callbacks a period at a time
-(``spin_until_future_complete`` on a future nothing completes, for
-``SPIN_TIMEOUT``), not one per call (``spin_once``): each return to Python
-costs a loop turn, the stop checks and ``rclpy.ok()``, ~40 µs of CPU per
-message handled at 1 kHz on the project's machine (``bench/bench_delivery.py``,
-``typed_spin_once``). A signal's Python handler must not complete that future
-itself: it runs between two bytecodes, possibly inside the future's own lock.
 
 A stop must also end the process, whatever the middleware does after it:
 :func:`exit_when_stop_stalls` gives the whole stop a deadline. Once in CI a
@@ -35,8 +26,7 @@ handler writes even while the main thread is stuck in C++ and cannot run a
 Python handler.
 
 Nothing here imports rclpy: the executor is whatever object has
-``add_node`` and ``spin_until_future_complete(future, timeout_sec=...)``, and
-``new_future`` makes the futures (``rclpy.task.Future``).
+``add_node`` and ``spin_once(timeout_sec=...)``.
 """
 
 import faulthandler
@@ -46,8 +36,8 @@ import sys
 import threading
 import time
 
-# Longest a node spins before it notices a signal [s]. Needed anyway: in these Jazzy wheels
-# EventsExecutor.spin_once() without a timeout busy-loops and never runs a callback.
+# Longest an idle node waits before it notices a signal [s]. Needed anyway: in these Jazzy
+# wheels EventsExecutor.spin_once() without a timeout busy-loops and never runs a callback.
 SPIN_TIMEOUT = 0.1
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # Longest a stop may take, from the signal to the process's exit [s]. A normal one (end the spin,
@@ -73,15 +63,11 @@ def stop_requested():
     return _stop_requested[0] if _stop_requested else None
 
 
-def spin_until_stopped(executor, node, context_ok, new_future):
-    """Run ``node``'s callbacks on ``executor`` until a stop signal, or ``context_ok()`` turns false.
-
-    :param new_future: makes a future, which nothing completes: each call spins ``SPIN_TIMEOUT`` s.
-        A fresh one per period: rclpy adds a done callback to it on every call.
-    """
+def spin_until_stopped(executor, node, context_ok):
+    """Run ``node``'s callbacks on ``executor`` until a stop signal, or ``context_ok()`` turns false."""
     executor.add_node(node)
     while stop_requested() is None and context_ok():
-        executor.spin_until_future_complete(new_future(), timeout_sec=SPIN_TIMEOUT)
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
 
 
 def exit_when_stop_stalls(status, deadline=STOP_DEADLINE):

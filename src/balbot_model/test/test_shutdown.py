@@ -8,42 +8,24 @@ import pytest
 from balbot_model import shutdown
 
 
-CALLBACKS_PER_PERIOD = 2  # what one spin period runs in these fakes
-
-
-class Pending:
-    """A future nothing completes, as spin_until_stopped's are."""
-
-    def done(self):
-        return False
-
-
 class ScriptedExecutor:
-    """Stands in for an rclpy executor: each spin period runs the next scripted 'callbacks'."""
+    """Stands in for an rclpy executor: each spin_once runs the next scripted 'callback'."""
 
     def __init__(self, callbacks):
         self.callbacks = list(callbacks)
         self.nodes = []
         self.timeouts = []
-        self.futures = []
         self.finished = []
 
     def add_node(self, node):
         self.nodes.append(node)
 
-    def spin_until_future_complete(self, future, timeout_sec=None):
+    def spin_once(self, timeout_sec=None):
         self.timeouts.append(timeout_sec)
-        self.futures.append(future)
-        for _ in range(CALLBACKS_PER_PERIOD):
-            index = len(self.finished)
-            if index >= len(self.callbacks) or future.done():
-                return
+        index = len(self.timeouts) - 1
+        if index < len(self.callbacks):
             self.callbacks[index]()
             self.finished.append(index)
-
-
-def spin(executor, context_ok=lambda: True):
-    shutdown.spin_until_stopped(executor, 'node', context_ok, Pending)
 
 
 @pytest.fixture
@@ -68,38 +50,34 @@ def test_a_signal_in_a_callback_lets_it_finish_and_ends_the_spin(restore_handler
     shutdown.stop_on_signals()
     raiser = signal_self(signum)
     executor = ScriptedExecutor([lambda: None, raiser, lambda: None])
-    spin(executor)
+    shutdown.spin_until_stopped(executor, 'node', lambda: True)
     assert raiser.survived
-    assert executor.finished == [0, 1]  # the period ended after the second; the third never ran
-    assert len(executor.timeouts) == 1
+    assert executor.finished == [0, 1]  # the third callback never ran
     assert executor.nodes == ['node']
     assert shutdown.stop_requested() == signal.Signals(signum).name
 
 
-def test_every_period_has_a_timeout_and_a_future_of_its_own(restore_handlers):
-    # EventsExecutor.spin_once() without one busy-loops and runs nothing (rclpy 7.1.6 wheels); rclpy
-    # adds a done callback to the future on every call, so one future reused would collect them.
+def test_every_wait_has_a_timeout(restore_handlers):
+    # EventsExecutor.spin_once() without one busy-loops and runs nothing (rclpy 7.1.6 wheels).
     shutdown.stop_on_signals()
-    executor = ScriptedExecutor([lambda: None] * 5 + [signal_self(signal.SIGINT)])
-    spin(executor)
-    assert executor.finished == list(range(6))
-    assert executor.timeouts == [shutdown.SPIN_TIMEOUT] * 3 and 0.0 < shutdown.SPIN_TIMEOUT <= 0.5
-    assert len({id(future) for future in executor.futures}) == 3
+    executor = ScriptedExecutor([lambda: None] * 3 + [signal_self(signal.SIGINT)])
+    shutdown.spin_until_stopped(executor, 'node', lambda: True)
+    assert executor.timeouts == [shutdown.SPIN_TIMEOUT] * 4 and 0.0 < shutdown.SPIN_TIMEOUT <= 0.5
 
 
 def test_a_shut_down_context_ends_the_spin_without_a_signal(restore_handlers):
     shutdown.stop_on_signals()
     calls = iter([True, True, False])
-    executor = ScriptedExecutor([lambda: None] * 9)
-    spin(executor, lambda: next(calls))
-    assert executor.finished == [0, 1, 2, 3] and shutdown.stop_requested() is None  # two periods
+    executor = ScriptedExecutor([lambda: None] * 5)
+    shutdown.spin_until_stopped(executor, 'node', lambda: next(calls))
+    assert executor.finished == [0, 1] and shutdown.stop_requested() is None
 
 
 def test_a_signal_before_spinning_is_not_forgotten(restore_handlers):
     shutdown.stop_on_signals()
     os.kill(os.getpid(), signal.SIGTERM)  # e.g. while the node was still being constructed
     executor = ScriptedExecutor([lambda: None])
-    spin(executor)
+    shutdown.spin_until_stopped(executor, 'node', lambda: True)
     assert executor.finished == [] and shutdown.stop_requested() == 'SIGTERM'
 
 

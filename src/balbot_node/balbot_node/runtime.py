@@ -36,7 +36,6 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
-    from rclpy.task import Future
 
     from balbot_model.realtime import freeze_start_up_objects
     from balbot_model.shutdown import exit_when_stop_stalls, spin_until_stopped, stop_on_signals
@@ -54,7 +53,7 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
     try:
         node = factory()
         freeze_start_up_objects()
-        spin_until_stopped(EventsExecutor(), node, rclpy.ok, Future)
+        spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException, *start_errors) as error:  # a bad parameter value or type
