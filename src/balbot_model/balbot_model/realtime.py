@@ -17,9 +17,9 @@ real-time guidance ("Understanding real-time programming", ros2_control's
   ``/dev/cpu_dma_latency`` request that cyclictest makes), for as long as
   the process lives. A sample that arrives while a core sleeps waits for it
   to wake: here, on a virtual machine whose idle cores halt, each hop
-  (write → the reader's callback) took 290-330 µs at 200 Hz, and 210 µs with
+  (write → the reader's callback) took 260-360 µs at 200 Hz, and 210 µs with
   the limit at 0 (sensor-to-torque p50 0.97 → 0.75 ms, p99 2.05 → 1.14 ms,
-  bench README "Loop latency"). The price is power: at 0 an x86 core polls
+  bench/README.md, "The CPU wake-up limit"). The price is power: at 0 an x86 core polls
   instead of halting while the loop runs; on an arm64 board the shallowest
   state (WFI) stays allowed;
 - BLAS runs single-threaded in such a process (threadpoolctl): OpenBLAS
