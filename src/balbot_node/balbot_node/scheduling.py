@@ -28,7 +28,7 @@ def declare_realtime(node, health):
                                'when a realtime_priority is requested: the longest an idle CPU may take to '
                                'wake while the node runs (PM QoS); 0 the shallowest idle only, < 0 no limit',
                                's', -1.0, 0.01)
-    result = request_realtime(priority, lock_memory, wakeup if priority > 0 else None)
+    result = request_realtime(priority, lock_memory, wakeup)  # with priority 0 it asks for nothing at all
     health.record(KEY_REALTIME, result.describe())
     if priority > 0 and result.detail:
         node.get_logger().warning(f'real-time scheduling: {result.detail}; running on without it '
