@@ -1,7 +1,8 @@
 """Loop latency and rate of the twin graph against a chain of trivial relays (issues 6 and 14).
 
     ./balbot run python bench/bench_loop.py [--rates 200 500 1000] [--duration 20] [--rounds 2]
-                                            [--graphs relays relays_events balbot main_job]
+                                            [--graphs relays relays_events balbot main_job
+                                                      relays_twin_shape]
                                             [--realtime {on,off,twin-off}] [--bare-floor]
                                             [--held] [--dump DIR]
                                             [--out bench/results/loop.json]
@@ -18,6 +19,11 @@ the JSON):
   rate → relay → relay → back to the source: the floor issue 6 asked for;
 * **relays_events**: the same on rclpy's EventsExecutor, the executor the
   balbot nodes spin on, so the ratio to it is what our own work costs;
+* **relays_twin_shape** (only when named in ``--graphs``): relays_events
+  with the twin's shape, the source also publishing a JointState just before
+  each Imu and the first relay taking it, as kalman_node takes
+  ``joint_states`` beside ``imu/data_raw``: what the second input costs
+  the floor (``p99_ratio_to_twin_shape_floor``);
 * **balbot**: sim_node → kalman_node → lqr_node → sim_node, each in its own
   process with ``config/balbot.yaml``; the twin starts held (sim_node's
   default), is released (``sim/release``) once the controller is in the loop
@@ -263,12 +269,16 @@ class Diagnostics:
         return False
 
 
-def start_relays(rate, executor='default', **_):
-    """The floor: source → relay → relay → source, all trivial; {node name: process}."""
+def start_relays(rate, executor='default', side_topic='', **_):
+    """The floor: source → relay → relay → source, all trivial; {node name: process}.
+
+    With ``side_topic``, the source also publishes encoders on it and relay_a takes them (the twin's shape).
+    """
     from balbot_node.processes import NodeProcess
 
-    chain = [('relay_source', {'rate': float(rate), 'output': 'relay/imu', 'input': 'relay/end'}),
-             ('relay_a', {'input': 'relay/imu', 'output': 'relay/mid'}),
+    side = {'side_topic': side_topic} if side_topic else {}  # an empty string is no `-p` value
+    chain = [('relay_source', {'rate': float(rate), 'output': 'relay/imu', 'input': 'relay/end', **side}),
+             ('relay_a', {'input': 'relay/imu', 'output': 'relay/mid', **side}),
              ('relay_b', {'input': 'relay/mid', 'output': 'relay/end'})]
     return {name: NodeProcess('bench.relay_node', name=name, params={**params, 'executor': executor},
                               params_file=PARAMS_FILE)
@@ -310,14 +320,18 @@ GRAPHS = {
     'relays': {'start': start_relays, 'first': 'relay/imu', 'last': 'relay/end', 'twin': False},
     'relays_events': {'start': lambda rate, **_: start_relays(rate, 'events'), 'first': 'relay/imu',
                       'last': 'relay/end', 'twin': False},
+    'relays_twin_shape': {'start': lambda rate, **_: start_relays(rate, 'events', 'relay/joints'),
+                          'first': 'relay/imu', 'last': 'relay/end', 'twin': False},
     'balbot': {'start': start_twin, 'first': interface.TOPIC_IMU_RAW, 'last': interface.TOPIC_WHEEL_TORQUE,
                'twin': True},
     'main_job': {'start': start_main_job, 'first': interface.TOPIC_IMU_RAW, 'last': interface.TOPIC_WHEEL_TORQUE,
                  'twin': True, 'watch': {interface.TOPIC_IMU_FILTERED: 'Imu', interface.TOPIC_SIM_STATE: 'JointState'}},
 }
+DEFAULT_GRAPHS = [graph for graph in GRAPHS if graph != 'relays_twin_shape']  # that one on request
 TWINS = tuple(graph for graph, spec in GRAPHS.items() if spec['twin'])
 # Each twin graph's p99 over each floor's, the headline (issue 14) first.
-FLOORS = {'p99_ratio_to_events_floor': 'relays_events', 'p99_ratio_to_default_floor': 'relays'}
+FLOORS = {'p99_ratio_to_events_floor': 'relays_events', 'p99_ratio_to_default_floor': 'relays',
+          'p99_ratio_to_twin_shape_floor': 'relays_twin_shape'}
 
 
 def message_type(name):
@@ -695,7 +709,7 @@ def main(argv=None):
     parser.add_argument('--rates', type=float, nargs='+', default=[200, 500, 1000], help='sensor rates [Hz]')
     parser.add_argument('--duration', type=float, default=20.0, help='seconds measured per graph, rate and round')
     parser.add_argument('--rounds', type=int, default=2, help='rounds per rate, the graphs alternating')
-    parser.add_argument('--graphs', nargs='+', default=list(GRAPHS), choices=list(GRAPHS))
+    parser.add_argument('--graphs', nargs='+', default=DEFAULT_GRAPHS, choices=list(GRAPHS))
     parser.add_argument('--out', type=Path, default=Path(__file__).parent / 'results' / 'loop.json')
     parser.add_argument('--dump', type=Path, help='also save the raw probe records (.npz) here')
     parser.add_argument('--held', action='store_true',
