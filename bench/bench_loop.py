@@ -142,7 +142,6 @@ POLL = 0.02  # s between the probe's takes (20 samples at 1 kHz, well within PRO
 RELAYS_RUNNING = 200  # relay/end messages that prove the relay chain runs
 LOOP_NODES = {interface.HARDWARE_SIM: 'sim_node', interface.HARDWARE_ESTIMATOR: 'kalman_node',
               interface.HARDWARE_CONTROLLER: 'lqr_node'}
-RECORDER_HARDWARE = 'bag'  # recorder_node's diagnostics hardware_id
 
 
 class ProbeRecords:
@@ -363,13 +362,18 @@ def wait_for_relays(probe, processes):
 def wait_for_loop(client, processes):
     """Until the controller is in the loop (the readiness contract), then stop listening.
 
+    :param processes: {node name: NodeProcess}, as the graph's start function returns them.
+
     :raises NotReadyError: naming the missing link, after ``STARTUP_TIMEOUT``.
     """
-    from balbot_node.readiness import ReadinessMonitor
+    from balbot_analysis.recording import BALBOT_TOPICS
+    from balbot_node.readiness import LoopReadiness, ReadinessMonitor
 
-    monitor = ReadinessMonitor(client)
+    # With the recorder (main_job), released once it records every topic, as twin_demo does.
+    recorded = [client.resolve(topic) for topic in BALBOT_TOPICS] if 'recorder' in processes else []
+    monitor = ReadinessMonitor(client, readiness=LoopReadiness(recorded=recorded))
     try:
-        monitor.wait(STARTUP_TIMEOUT, processes)
+        monitor.wait(STARTUP_TIMEOUT, list(processes.values()))
     finally:
         monitor.close()  # its state and torque subscriptions must not load the measured window
 
@@ -423,7 +427,7 @@ def run_graph(graph, rate, duration, held=False, realtime='on', floor_wakeup_lim
             diagnostics = Diagnostics(client)
         processes = spec['start'](rate, realtime=realtime, scratch=scratch.name)
         if spec['twin']:
-            wait_for_loop(client, list(processes.values()))
+            wait_for_loop(client, processes)
             if not held:
                 release(client)
         else:
@@ -480,8 +484,8 @@ def twin_report(diagnostics):
     for hardware, keys in keep.items():
         values = diagnostics.get(hardware, {})
         report[hardware] = {k: v for k, v in values.items() if k in keys or k.startswith('rejected_')}
-    if RECORDER_HARDWARE in diagnostics:
-        report['recorder'] = dict(diagnostics[RECORDER_HARDWARE])
+    if interface.HARDWARE_RECORDER in diagnostics:
+        report['recorder'] = dict(diagnostics[interface.HARDWARE_RECORDER])
     return report
 
 

@@ -53,6 +53,7 @@ from rclpy.qos import (
 
 from balbot_analysis.bag_io import BagError, qos_profile
 from balbot_analysis.recording import BALBOT_TOPICS, Recording, check_period, default_output_path, subscription_policy
+from balbot_model import interface
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
 from balbot_node.runtime import run_node
@@ -90,7 +91,8 @@ class RecorderNode(Node):
         self._pick_log_clock()
         self.add_post_set_parameters_callback(lambda _: self._pick_log_clock())
         self.get_logger().info(f'recording to {output} ({self.recording.writer.storage})')
-        self.diagnostics = DiagnosticsPublisher(self, self.recording.health, f'{self.get_name()}: recorder', 'bag')
+        self.diagnostics = DiagnosticsPublisher(self, self.recording.health, f'{self.get_name()}: recorder',
+                                                interface.HARDWARE_RECORDER)
         self.create_timer(discovery_period, self.discover_topics)
         self.create_timer(flush_period, self.recording.flush)
         self.discover_topics()

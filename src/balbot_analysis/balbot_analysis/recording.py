@@ -92,7 +92,7 @@ class Recording:
 
     def start(self, topic, msgtype, offered_qos_profiles):
         self.writer.add_topic(topic, msgtype, offered_qos_profiles)
-        self.health.record(f'messages{topic}', 0)
+        self.health.record(f'{interface.KEY_RECORDED_MESSAGES}{topic}', 0)
 
     def write(self, topic, log_time_ns, raw):
         self.writer.write(topic, log_time_ns, raw)
@@ -104,7 +104,7 @@ class Recording:
     def flush(self):
         self.writer.flush()
         for topic, count in self.writer.counts.items():
-            self.health.record(f'messages{topic}', count)
+            self.health.record(f'{interface.KEY_RECORDED_MESSAGES}{topic}', count)
 
     def close(self):
         self.writer.close()

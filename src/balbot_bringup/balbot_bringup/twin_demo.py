@@ -56,11 +56,12 @@ def launch_arguments(arguments, bag):
 
 def run_twin(arguments):
     """Run the graph; returns the bag path."""
+    from balbot_analysis.recording import BALBOT_TOPICS
     from balbot_bringup import launch_file
     from balbot_bringup.launch_runner import Launch
     from balbot_model import interface
     from balbot_node.client import GraphClient
-    from balbot_node.readiness import ReadinessMonitor
+    from balbot_node.readiness import LoopReadiness, ReadinessMonitor
 
     bag = arguments.output or Path('out') / time.strftime('twin_%Y%m%d_%H%M%S')
     bag.parent.mkdir(parents=True, exist_ok=True)
@@ -71,7 +72,9 @@ def run_twin(arguments):
         print(f'[twin] holding the robot at {arguments.tilt_deg} deg until the controller is in the loop',
               flush=True)
         nodes = launch.start()
-        monitor = ReadinessMonitor(client)
+        # Released only once the recorder records every topic: balbot_node.readiness, link 4.
+        recorded = [client.resolve(topic) for topic in BALBOT_TOPICS]
+        monitor = ReadinessMonitor(client, readiness=LoopReadiness(recorded=recorded))
         monitor.wait(STARTUP_TIMEOUT, nodes)
         monitor.close()
         # Armed already (autostart); enabling again restarts lqr_node's latency figures, so that the

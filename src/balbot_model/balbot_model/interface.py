@@ -32,9 +32,9 @@ __all__ = [
     'TOPIC_IMU_RAW', 'TOPIC_JOINT_STATES', 'TOPIC_STATE', 'TOPIC_IMU_FILTERED', 'TOPIC_WHEEL_TORQUE',
     'TOPIC_SIM_STATE', 'TOPIC_DIAGNOSTICS',
     'SERVICE_ENABLE', 'SERVICE_ESTIMATOR_RESET', 'SERVICE_SIM_RESET', 'SERVICE_SIM_RELEASE', 'SERVICE_SIM_PUSH',
-    'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER',
+    'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER', 'HARDWARE_RECORDER',
     'KEY_CALIBRATING', 'KEY_ARMED', 'KEY_FALLEN', 'KEY_HELD', 'KEY_ANSWERED_COMMANDS', 'KEY_REALTIME',
-    'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES',
+    'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES', 'KEY_RECORDED_MESSAGES',
     'QOS_SENSOR_DATA', 'QOS_SENSOR_STREAM', 'STREAM_DEPTH', 'QOS_DIAGNOSTICS',
 ]
 
@@ -58,6 +58,7 @@ SERVICE_SIM_PUSH = 'sim/push'
 HARDWARE_SIM = 'balbot_sim'
 HARDWARE_ESTIMATOR = 'balbot_estimator'
 HARDWARE_CONTROLLER = 'balbot_controller'
+HARDWARE_RECORDER = 'bag'
 
 KEY_CALIBRATING = 'calibrating'  # estimator: True while it averages the gyro offset
 KEY_ARMED = 'armed'  # controller
@@ -69,6 +70,7 @@ KEY_LATENCY_P50 = 'latency_p50'  # controller: sensor stamp → torque since sta
 KEY_LATENCY_P99 = 'latency_p99'
 KEY_LATENCY_MAX = 'latency_max'
 KEY_LATENCY_SAMPLES = 'latency_samples'
+KEY_RECORDED_MESSAGES = 'messages'  # recorder: 'messages<topic>' is that topic's count, there once it records it
 
 QOS_SENSOR_DATA = {'reliability': 'best_effort', 'history': 'keep_last', 'depth': 5, 'durability': 'volatile'}
 # 50 ms at 1 kHz, the controller's whole bridge (hold 20 ms + ramp 30 ms): a reader stalled longer has lost the

@@ -12,7 +12,18 @@ of these hold:
    torques that carry those states' stamps (degraded-mode outputs carry the
    controller's own clock and never count);
 3. **twin** (when there is one): sim_node reports ``answers`` applied
-   commands that carry the stamp of one of its own samples.
+   commands that carry the stamp of one of its own samples;
+4. **recorder** (when the graph records): the recorder's diagnostics list
+   every topic in ``recorded`` (``messages<topic>``), so it joins none of
+   them while the robot balances. A reader that joins a loop topic can stop
+   the topic's writer, most likely while Fast DDS opens the new reader's
+   shared-memory port. In 1 kHz starts of the main job, kalman_node's or
+   lqr_node's writes stopped for 333-338 ms (once 672 ms) in 2 of 6, 3 of 6
+   and 2 of 6 starts. Over UDP alone it happened in none of 12. Without the recorder, it happened once
+   in 10, at the loop's very first write. The twin once fell that way right
+   after its release (bench/README.md, "A reader joining the loop").
+   Releasing only after the recorder has joined also puts the whole free
+   run in the bag.
 
 :class:`LoopReadiness` is the decision, on plain values; :class:`ReadinessMonitor`
 feeds it from the graph. While not ready, :meth:`LoopReadiness.missing` names
@@ -42,11 +53,13 @@ class LoopReadiness:
     :param estimator: require kalman_node's calibration to be over (False when the controller is fed
         the ground truth ``sim/state`` directly).
     :param twin: require sim_node to have applied the answers.
+    :param recorded: fully qualified topics (``/state``, ...) the recorder must record first; () for none.
     """
 
-    def __init__(self, answers=50, estimator=True, twin=True):
+    def __init__(self, answers=50, estimator=True, twin=True, recorded=()):
         self.needed = answers
         self.estimator, self.twin = estimator, twin
+        self.recorded = tuple(recorded)
         self.states = 0
         self.answered = 0
         self._stamps = deque()
@@ -102,7 +115,18 @@ class LoopReadiness:
                 if applied < self.needed:
                     return (f'{twin} applied {applied} commands answering its samples (needs {self.needed}): '
                             f'wheel_torque from {controller} is not reaching it')
+            if self.recorded:
+                return self._recorder_missing()
             return None
+
+    def _recorder_missing(self):
+        if interface.HARDWARE_RECORDER not in self._status:
+            return 'no diagnostics from the recorder: not running, or not discovered yet'
+        recorder, values = self._status[interface.HARDWARE_RECORDER]
+        absent = [topic for topic in self.recorded if f'{interface.KEY_RECORDED_MESSAGES}{topic}' not in values]
+        if absent:
+            return f'{recorder} does not record {", ".join(absent)} yet'
+        return None
 
 
 class ReadinessMonitor:

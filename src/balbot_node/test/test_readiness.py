@@ -1,0 +1,57 @@
+"""balbot_node.readiness: the loop is ready only when every link holds, the recorder's among them."""
+
+from balbot_model import interface
+from balbot_node.readiness import LoopReadiness
+
+RECORDED = ('/state', '/wheel_torque')
+
+
+def closed_loop(readiness, answers=3):
+    """Feed ``readiness`` a calibrated estimator, an armed controller answering, a twin applying."""
+    readiness.on_status(interface.HARDWARE_ESTIMATOR, 'kalman_node: estimator', [(interface.KEY_CALIBRATING, 'False')])
+    readiness.on_status(interface.HARDWARE_CONTROLLER, 'lqr_node: controller',
+                        [(interface.KEY_ARMED, 'True'), (interface.KEY_FALLEN, 'False')])
+    readiness.on_status(interface.HARDWARE_SIM, 'sim_node: twin', [(interface.KEY_ANSWERED_COMMANDS, str(answers))])
+    for stamp in range(answers):
+        readiness.on_state(stamp)
+        readiness.on_torque(stamp)
+    return readiness
+
+
+def recorder_status(readiness, topics):
+    readiness.on_status(interface.HARDWARE_RECORDER, 'recorder: recorder',
+                        [(f'{interface.KEY_RECORDED_MESSAGES}{topic}', '0') for topic in topics])
+
+
+def test_a_closed_loop_without_a_recorder_requirement_is_ready():
+    assert closed_loop(LoopReadiness(answers=3)).missing() is None
+
+
+def test_a_torque_that_answers_no_state_does_not_count():
+    readiness = closed_loop(LoopReadiness(answers=3), answers=2)
+    readiness.on_torque(99)  # degraded mode: the controller's own stamp
+    assert 'answered 2 of 2 states' in readiness.missing()
+
+
+def test_the_loop_waits_for_the_recorder_to_report():
+    readiness = closed_loop(LoopReadiness(answers=3, recorded=RECORDED))
+    assert 'no diagnostics from the recorder' in readiness.missing()
+
+
+def test_the_loop_names_the_topics_the_recorder_does_not_record_yet():
+    readiness = closed_loop(LoopReadiness(answers=3, recorded=RECORDED))
+    recorder_status(readiness, ['/state', '/diagnostics'])
+    missing = readiness.missing()
+    assert missing == 'recorder does not record /wheel_torque yet'
+
+
+def test_the_loop_is_ready_once_the_recorder_records_every_topic():
+    readiness = closed_loop(LoopReadiness(answers=3, recorded=RECORDED))
+    recorder_status(readiness, RECORDED)
+    assert readiness.missing() is None
+
+
+def test_the_recorder_counts_only_after_the_loop_itself_is_closed():
+    readiness = LoopReadiness(answers=3, recorded=RECORDED)
+    recorder_status(readiness, RECORDED)
+    assert 'no diagnostics from kalman_node' in readiness.missing()
