@@ -156,11 +156,16 @@ def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):
     try:
         wait_until(lambda: any(m.effort[0] != 0.0 for _, m in probe.received('wheel_torque')), 15.0,
                    'a non-zero torque')
-        assert controller.stop() == 0
-        time.sleep(0.3)
+        assert controller.stop() == 0  # the process has exited: nothing can follow its shutdown zero
     finally:
         publishing.clear()
         publisher.join()
-    torques = [list(m.effort) for _, m in probe.received('wheel_torque')]
-    assert torques[-1] == [0.0, 0.0]
-    assert torques[-2] != [0.0, 0.0]  # the zero came from shutdown, not from a stale state
+
+    def torques():
+        return [list(m.effort) for _, m in probe.received('wheel_torque')]
+
+    # A condition, not a fixed wait: after a 0.3 s sleep this failed once (2026-12-17), as it does whenever
+    # the VM pauses the probe that long before it hands the zero over (harness.Probe.subscribe).
+    wait_until(lambda: torques()[-1] == [0.0, 0.0], 10.0,
+               lambda: f'a zero torque as the last after the stop; the last was {torques()[-1]}')
+    assert torques()[-2] != [0.0, 0.0]  # the zero came from shutdown, not from a stale state

@@ -29,6 +29,7 @@ start-up only.
 """
 
 import math
+import time
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -54,6 +55,11 @@ from balbot_node.scheduling import declare_realtime
 
 default_max_torque = stall_limited_torque  # the max_torque default and upper bound [N·m]
 LATE_FACTOR = 1.5  # a state later than this many periods starts the bridge's outputs
+# How long the node stays in the graph after its shutdown zero [s]. The zero goes out best effort, and over
+# shared memory a reader fetches it from this process's segment: when the process went at once, a reader busy
+# at that moment lost it (test_lqr_node_sends_zero_torque_when_it_shuts_down beside two CPU-bound processes:
+# 3 of 10 stops lost it; with the linger none of 25, and none of 10 unloaded).
+SHUTDOWN_LINGER = 0.2
 
 
 class LqrNode(Node):
@@ -224,6 +230,7 @@ def release(node):
     """Zero torque as the node goes, while its context is alive (it is after a signal: balbot_node.runtime)."""
     if node.context.ok():
         node.publish_zero()
+        time.sleep(SHUTDOWN_LINGER)  # nothing to wait on: a best-effort reader sends no acknowledgement
 
 
 def main(args=None):
