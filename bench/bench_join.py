@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench_loop import start_main_job, start_twin
+from bench_loop import start_main_job, start_twin, stop_graph
 from machine import machine_description
 
 from balbot_model import interface
@@ -59,11 +59,7 @@ def one_start(graph, rate, seconds):
         wait_until(lambda: writes[interface.TOPIC_WHEEL_TORQUE], FIRST_TORQUE_TIMEOUT, 'no wheel_torque')
         time.sleep(seconds)  # a fixed window: what is measured is what happens in it
     finally:
-        for name, process in processes.items():
-            if name != 'recorder':
-                process.stop()
-        if 'recorder' in processes:
-            processes['recorder'].stop()
+        stop_graph(processes)
         client.close()
         scratch.cleanup()
     return {topic: {'messages': len(stamps), 'longest_intervals_ms': longest_intervals(stamps)}

@@ -462,17 +462,22 @@ def run_graph(graph, rate, duration, held=False, realtime='on', floor_wakeup_lim
                                     for hardware, node in LOOP_NODES.items()})
         return record
     finally:
-        for name, process in processes.items():
-            if name != 'recorder':
-                process.stop()
-        if 'recorder' in processes:
-            processes['recorder'].stop()  # last, as twin_demo does: it closes the bag
+        stop_graph(processes)
         if client is not None:
             client.close()
         probe.close()
         scratch.cleanup()
         if wakeup_limit is not None:
             os.close(wakeup_limit)
+
+
+def stop_graph(processes):
+    """Stop a graph's {node name: NodeProcess}; the recorder last, as twin_demo does: it closes the bag."""
+    for name, process in processes.items():
+        if name != 'recorder':
+            process.stop()
+    if 'recorder' in processes:
+        processes['recorder'].stop()
 
 
 def twin_report(diagnostics):

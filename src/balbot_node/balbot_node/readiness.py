@@ -120,9 +120,9 @@ class LoopReadiness:
             return None
 
     def _recorder_missing(self):
+        recorder, values = self._node(interface.HARDWARE_RECORDER, 'recorder')
         if interface.HARDWARE_RECORDER not in self._status:
-            return 'no diagnostics from the recorder: not running, or not discovered yet'
-        recorder, values = self._status[interface.HARDWARE_RECORDER]
+            return f'no diagnostics from the {recorder}: not running, or not discovered yet'
         absent = [topic for topic in self.recorded if f'{interface.KEY_RECORDED_MESSAGES}{topic}' not in values]
         if absent:
             return f'{recorder} does not record {", ".join(absent)} yet'
