@@ -166,11 +166,15 @@ def test_gyro_calibration_publishes_nothing_until_the_offset_is_known(nodes, pro
     probe.subscribe('imu/data_raw', Imu)
     watch_diagnostics(probe)
     # 400 samples (2 s) outlast discovery, so anything published while calibrating would be seen.
-    nodes(NODE, name=NAME, params={**emulator, 'calibration_samples': 400, 'calibration_max_std': 0.05})
+    # The offset arithmetic below needs reads 0..399 to be the batch: a read the host stalls in for more
+    # than the default max_read_time (3 ms) would be dropped as late and shift the batch by one (CI, once).
+    # Lateness has its own test; here it is set out of reach.
+    settings = {'calibration_samples': 400, 'calibration_max_std': 0.05, 'max_read_time': 1.0}
+    nodes(NODE, name=NAME, params={**emulator, **settings})
     messages = [message for _, message in probe.wait_for('imu/data_raw', count=20)]
     offset_z = sum(range(400)) / 400  # 199.5 LSB
     numbers = [gyro_z_index(message, offset=offset_z) for message in messages]
-    assert all(abs(number - round(number)) < 1e-6 for number in numbers)
+    assert all(abs(number - round(number)) < 1e-6 for number in numbers), f'not reads minus 199.5 LSB: {numbers}'
     assert min(numbers) >= 400  # samples 0..399 went into the offset only
     assert all(abs(math.degrees(m.angular_velocity.x) * 131) == pytest.approx(0.5) for m in messages)
     status = wait_for_status(probe, NAME, lambda s: 'gyro_offset_deg_s' in values(s), what='offset')
