@@ -30,21 +30,25 @@ class Probe(GraphClient):
         super().__init__(name)
         self.lock = threading.Lock()
         self.messages = {}
+        self.sequence_numbers = {}
 
     def subscribe(self, topic, message_type, qos=None):
         """Collect ``(receive_time, message)`` for ``topic`` in :attr:`messages`.
 
         The default is best effort, as the nodes publish, but with a deep queue: a stall of the test
         process (this shared VM pauses for 100-300 ms at times) must not drop what a node did publish.
+        Each message's DDS publication sequence number goes to :meth:`publication_numbers`.
         """
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
         deep_best_effort = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.messages[topic] = []
+        self.sequence_numbers[topic] = []
 
-        def collect(message):
+        def collect(message, info):
             with self.lock:
                 self.messages[topic].append((time.monotonic(), message))
+                self.sequence_numbers[topic].append(info['publication_sequence_number'])
 
         self.node.create_subscription(message_type, topic, collect, qos or deep_best_effort)
 
@@ -52,9 +56,19 @@ class Probe(GraphClient):
         with self.lock:
             return list(self.messages[topic])
 
+    def publication_numbers(self, topic):
+        """The writer's sequence number of each message in :meth:`received`, in the same order.
+
+        One writer numbers its messages 1, 2, 3, ...: in arrival order they only grow (best effort may
+        skip some). Numbers that fall back came from a second writer.
+        """
+        with self.lock:
+            return list(self.sequence_numbers[topic])
+
     def clear(self, topic):
         with self.lock:
             self.messages[topic].clear()
+            self.sequence_numbers[topic].clear()
 
     def wait_for(self, topic, count=1, timeout=20.0):
         """Wait until ``count`` messages arrived on ``topic``; returns them."""

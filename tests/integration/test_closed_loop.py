@@ -91,6 +91,9 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
     # bridged one carries lqr_node's clock). Not the probe's newest `state`: the SIGKILL can land inside
     # kalman_node's publish, between lqr_node's copy and the probe's.
     torques = [m for _, m in probe.received('wheel_torque')]  # in lqr_node's publishing order
+    numbers = probe.publication_numbers('wheel_torque')
+    falls = [index for index in range(1, len(numbers)) if numbers[index] <= numbers[index - 1]]
+    assert not falls, f'a second writer: sequence numbers {numbers[max(falls[0] - 3, 0):falls[0] + 3]}'
     sample_stamps = {stamp(m) for _, m in probe.received('imu/data_raw')}
     answered = [index for index, m in enumerate(torques) if stamp(m) in sample_stamps]
     assert answered, 'no answer to any state was received'
@@ -104,7 +107,8 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
     # lqr_node's defaults: hold 20 ms, zero at 50 ms, counted from when it received the last state, which
     # is this stamp plus the loop's latency: allow that much on the far edges.
     hold, zero_at, latency_margin = 4 * PERIOD, 10 * PERIOD, 2 * PERIOD
-    assert held != 0.0
+    around = [(stamp(m), m.effort[0] + m.effort[1]) for m in torques[max(answered[-1] - 3, 0):][:8]]
+    assert held != 0.0, f'answered with zero torque; (stamp, torque) around it: {around}'
     assert all(torque == held for age, torque in after if age <= hold), 'not held for the first 20 ms'
     assert all(torque == 0.0 for age, torque in after if age >= zero_at + latency_margin), 'not zero after 50 ms'
     magnitudes = [torque / held for _, torque in after]
