@@ -47,6 +47,7 @@ from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.linearization import linearize
+from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
 from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
@@ -101,7 +102,9 @@ class LqrNode(Node):
         self.state_gaps = 0
         self.bridged_outputs = 0
         self.in_gap = False  # the watchdog is bridging a gap in state
-        self.torque_message = JointState(name=list(WHEEL_JOINTS))  # built once, filled per output
+        # Built once; an output writes its stamp and efforts into the bytes (balbot_node.cdr_output)
+        self.torque_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), effort=[0.0, 0.0]),
+                                      [*STAMP_FIELDS, 'effort'])
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
         self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
@@ -145,10 +148,8 @@ class LqrNode(Node):
         self.saturated += output.saturated
 
     def publish_torque(self, torque, stamp):
-        message = self.torque_message
-        message.header.stamp = stamp
-        message.effort = [torque / 2.0, torque / 2.0]
-        self.torque_pub.publish(message)
+        half = torque / 2.0
+        self.torque_pub.publish(self.torque_cdr.pack(stamp.sec, stamp.nanosec, (half, half)))
 
     def publish_zero(self):
         self.bridge.cut()

@@ -33,7 +33,8 @@ from balbot_model import interface, params
 from balbot_model.health import ERROR, WARN, Health
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.motor import GearedMotor
-from balbot_node.cdr_input import copy_header, create_cdr_subscription
+from balbot_node.cdr_input import create_cdr_subscription
+from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
 from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
@@ -41,6 +42,7 @@ from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
 
 UNESTIMATED_VARIANCE = math.pi**2
+FRAME_TEMPLATES = 8  # output templates kept, one per IMU frame_id seen last
 
 
 def stamp_seconds(header):
@@ -96,7 +98,7 @@ class KalmanNode(Node):
         declare_realtime(self, self.health)
         self.published = 0
         self.reported_stream_resyncs = 0
-        self.prepare_messages()
+        self.frame_templates = {}  # frame_id -> (state, imu/data) templates, oldest first
 
         self.state_pub = self.create_publisher(JointState, interface.TOPIC_STATE, SENSOR_DATA)
         self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_FILTERED, SENSOR_DATA)
@@ -107,12 +109,28 @@ class KalmanNode(Node):
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: estimator',
                                                 interface.HARDWARE_ESTIMATOR, self.refresh_diagnostics)
 
-    def prepare_messages(self):
-        """The outgoing messages, built once: a sample only fills in what changes."""
-        self.state_message = JointState(name=list(STATE_JOINTS))
-        self.imu_message = Imu()
-        self.imu_message.orientation_covariance[0] = UNESTIMATED_VARIANCE
-        self.imu_message.orientation_covariance[8] = UNESTIMATED_VARIANCE
+    def templates(self, frame_id):
+        """``(state, imu/data)`` templates for IMU samples in ``frame_id`` (balbot_node.cdr_output).
+
+        Built once per frame (2.6 ms) and kept: a sample then writes only its numbers into the bytes. A
+        driver keeps its frame, so there is one; a publisher cycling through frames costs a build per new
+        frame beyond the last ``FRAME_TEMPLATES`` ones, never more than that.
+        """
+        if frame_id not in self.frame_templates:
+            if len(self.frame_templates) >= FRAME_TEMPLATES:
+                del self.frame_templates[next(iter(self.frame_templates))]  # the oldest
+            state = JointState(name=list(STATE_JOINTS), position=[0.0, 0.0], velocity=[0.0, 0.0])
+            state.header.frame_id = frame_id
+            imu = Imu()
+            imu.header.frame_id = frame_id
+            self.frame_templates[frame_id] = (
+                CdrTemplate(state, [*STAMP_FIELDS, 'position', 'velocity']),
+                CdrTemplate(imu, [*STAMP_FIELDS, 'orientation.y', 'orientation.w', 'orientation_covariance',
+                                  'angular_velocity.x', 'angular_velocity.y', 'angular_velocity.z',
+                                  'angular_velocity_covariance', 'linear_acceleration.x', 'linear_acceleration.y',
+                                  'linear_acceleration.z', 'linear_acceleration_covariance']),
+            )
+        return self.frame_templates[frame_id]
 
     def on_joints(self, message):
         positions = dict(zip(message.name, message.position, strict=False))
@@ -134,32 +152,31 @@ class KalmanNode(Node):
         estimate = self.estimator.on_imu(stamp_seconds(message.header), rate, accel, self.now())
         if estimate is None:
             return
-        state = self.state_message
-        copy_header(state.header, message.header)
-        state.position = [estimate.phi, estimate.theta]
-        state.velocity = [estimate.phi_dot, estimate.theta_dot]
-        self.state_pub.publish(state)
+        state_cdr, imu_cdr = self.templates(message.header.frame_id)
+        stamp = message.header.stamp
+        self.state_pub.publish(state_cdr.pack(stamp.sec, stamp.nanosec, (estimate.phi, estimate.theta),
+                                              (estimate.phi_dot, estimate.theta_dot)))
         if self.imu_pub.get_subscription_count() > 0:
-            self.imu_pub.publish(self.filtered_imu(message, estimate))
+            self.imu_pub.publish(self.filtered_imu(imu_cdr, message, estimate))
         self.published += 1
 
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def filtered_imu(self, raw, estimate):
-        imu = self.imu_message
-        copy_header(imu.header, raw.header)
-        imu.orientation.y = math.sin(estimate.theta / 2.0)
-        imu.orientation.w = math.cos(estimate.theta / 2.0)
-        imu.orientation_covariance[4] = estimate.covariance[0, 0]
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = estimate.rates.tolist()
-        imu.angular_velocity_covariance[:] = raw.angular_velocity_covariance
-        imu.angular_velocity_covariance[4] = estimate.covariance[1, 1]
+    @staticmethod
+    def filtered_imu(imu_cdr, raw, estimate):
+        """REP-145 ``imu/data`` for the sample ``raw`` (module docstring), as bytes."""
+        pitch_variance, bias_variance = estimate.covariance[0, 0], estimate.covariance[1, 1]
+        orientation_covariance = (UNESTIMATED_VARIANCE, 0.0, 0.0, 0.0, pitch_variance, 0.0, 0.0, 0.0,
+                                  UNESTIMATED_VARIANCE)
+        rate_covariance = list(raw.angular_velocity_covariance)
+        rate_covariance[4] = bias_variance
         acceleration = raw.linear_acceleration
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (
-            acceleration.x, acceleration.y, acceleration.z)
-        imu.linear_acceleration_covariance[:] = raw.linear_acceleration_covariance
-        return imu
+        stamp = raw.header.stamp
+        return imu_cdr.pack(
+            stamp.sec, stamp.nanosec, math.sin(estimate.theta / 2.0), math.cos(estimate.theta / 2.0),
+            orientation_covariance, *estimate.rates.tolist(), rate_covariance,
+            acceleration.x, acceleration.y, acceleration.z, raw.linear_acceleration_covariance)
 
     def on_reset(self, request, response):
         self.estimator.reset()

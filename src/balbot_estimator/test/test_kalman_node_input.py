@@ -25,9 +25,9 @@ def kalman_pair():
     for _ in range(2):
         node, outputs = KalmanNode(), []
         node.now = lambda: clock[0]
-        node.state_pub.publish = lambda message, outputs=outputs: outputs.append(serialize_message(message))
+        node.state_pub.publish = outputs.append  # the node publishes CDR bytes (balbot_node.cdr_output)
         node.imu_pub.get_subscription_count = lambda: 1
-        node.imu_pub.publish = lambda message, outputs=outputs: outputs.append(serialize_message(message))
+        node.imu_pub.publish = outputs.append
         pair.append((node, outputs))
     yield pair, clock
     for node, _ in pair:
@@ -71,7 +71,30 @@ def test_imu_as_cdr_bytes_gives_the_outputs_of_the_rclpy_message_bit_for_bit(kal
     for output in (state, filtered):  # both carry the stamp and frame of the IMU sample they came from
         assert (output.header.stamp.sec, output.header.stamp.nanosec, output.header.frame_id) == (
             imu.header.stamp.sec, imu.header.stamp.nanosec, 'imu_link')
-    # imu/data passes the accelerometer through (REP-145), bit for bit
+    # imu/data (REP-145): the pitch as orientation with its variance, the bias variance on the pitch rate
+    pitch, covariance = state.position[1], raw.estimator.kalman.covariance
+    orientation = filtered.orientation
+    assert (orientation.x, orientation.y, orientation.z, orientation.w) == (
+        0.0, math.sin(pitch / 2.0), 0.0, math.cos(pitch / 2.0))
+    assert list(filtered.orientation_covariance) == [math.pi**2, 0, 0, 0, covariance[0, 0], 0, 0, 0, math.pi**2]
+    rate_covariance = list(imu.angular_velocity_covariance)
+    rate_covariance[4] = covariance[1, 1]
+    assert list(filtered.angular_velocity_covariance) == rate_covariance
+    # and passes the accelerometer through, bit for bit
     assert [getattr(filtered.linear_acceleration, a) for a in 'xyz'] == [
         getattr(imu.linear_acceleration, a) for a in 'xyz']
     assert np.array_equal(filtered.linear_acceleration_covariance, imu.linear_acceleration_covariance)
+
+
+def test_outputs_carry_the_frame_of_each_sample_when_it_changes(kalman_pair):
+    (node, outputs), _ = kalman_pair[0]
+    clock = kalman_pair[1]
+    frames = []
+    for index, (stamp, wheels, imu) in enumerate(samples(260, np.random.default_rng(12))):
+        clock[0] = stamp + 0.0004
+        imu.header.frame_id = 'imu_link' if index < 250 else f'imu_{index % 3}'
+        frames.append(imu.header.frame_id)
+        node.on_joints(wheels)
+        node.on_imu(imu)
+    decoded = [deserialize_message(data, JointState if k % 2 == 0 else Imu) for k, data in enumerate(outputs)]
+    assert [message.header.frame_id for message in decoded[-20:]] == [frame for frame in frames[-10:] for _ in (0, 1)]

@@ -12,8 +12,8 @@ subscriptions stay typed.
 
 The decoded object has the message's field names (``header.stamp.sec``,
 ``angular_velocity.y``, ...), arrays as numpy arrays, so a callback reads it
-as it would read the rclpy message. Into an outgoing rclpy message it copies
-values (:func:`copy_header`), never assigns the decoded sub-messages.
+as it would read the rclpy message. Outgoing messages take its values
+(:mod:`balbot_node.cdr_output`), never the decoded objects.
 
 A raw subscription receives whatever a publisher sends, a serialized
 publisher's arbitrary bytes too: what does not decode goes to
@@ -23,22 +23,28 @@ publisher's arbitrary bytes too: what does not decode goes to
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
-__all__ = ['copy_header', 'create_cdr_subscription', 'decoder']
+__all__ = ['TYPESTORE', 'create_cdr_subscription', 'decoder', 'typename']
 
-_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+#: rosbags' message types of ROS 2 Jazzy
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def typename(msg_type):
+    """rosbags' name of the rclpy message class ``msg_type``: ``sensor_msgs/msg/Imu``."""
+    package = msg_type.__module__.split('.')[0]  # sensor_msgs.msg._imu -> sensor_msgs
+    return f'{package}/msg/{msg_type.__name__}'
 
 
 def decoder(msg_type):
     """``bytes -> decoded message`` for the rclpy message class ``msg_type``; raises ValueError on bad bytes."""
-    package = msg_type.__module__.split('.')[0]  # sensor_msgs.msg._imu -> sensor_msgs
-    typename = f'{package}/msg/{msg_type.__name__}'
-    _TYPESTORE.get_msgdef(typename)  # an unknown type fails here, at start-up
+    name = typename(msg_type)
+    TYPESTORE.get_msgdef(name)  # an unknown type fails here, at start-up
 
     def decode(data):
         try:
-            return _TYPESTORE.deserialize_cdr(data, typename)
+            return TYPESTORE.deserialize_cdr(data, name)
         except SerdeError as error:
-            raise ValueError(f'{len(data)} bytes are no {typename}: {error}') from None
+            raise ValueError(f'{len(data)} bytes are no {name}: {error}') from None
 
     return decode
 
@@ -56,9 +62,3 @@ def create_cdr_subscription(node, msg_type, topic, callback, qos, on_undecodable
         callback(message)
 
     return node.create_subscription(msg_type, topic, on_bytes, qos, raw=True)
-
-
-def copy_header(target, source):
-    """``target.header``'s values from ``source``'s (either an rclpy or a decoded header)."""
-    target.stamp.sec, target.stamp.nanosec = source.stamp.sec, source.stamp.nanosec
-    target.frame_id = source.frame_id

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
-from std_msgs.msg import Header
 
-from balbot_node.cdr_input import copy_header, create_cdr_subscription, decoder
+from balbot_node.cdr_input import create_cdr_subscription, decoder
 
 COVARIANCES = ('orientation_covariance', 'angular_velocity_covariance', 'linear_acceleration_covariance')
 
@@ -68,13 +67,6 @@ def test_the_subscription_is_raw_and_routes_good_and_bad_bytes_apart():
     node.deliver(b'garbage!')
     assert [m.linear_acceleration.z for m in received] == [sent.linear_acceleration.z]
     assert len(undecodable) == 1 and 'sensor_msgs/msg/Imu' in str(undecodable[0])
-
-
-def test_copy_header_fills_an_rclpy_header_from_a_decoded_one():
-    sent = random_imu(np.random.default_rng(5))
-    target = Header()
-    copy_header(target, decoder(Imu)(serialize_message(sent)).header)
-    assert target == sent.header
 
 
 def test_up_to_three_bytes_of_cdr_padding_after_the_message_decode():

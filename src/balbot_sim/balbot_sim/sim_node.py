@@ -42,7 +42,6 @@ import math
 from collections import deque
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
@@ -51,6 +50,7 @@ from balbot_model import interface, params
 from balbot_model.dynamics import STATE_NAMES
 from balbot_model.health import ERROR, WARN, Health
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
+from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
 from balbot_node.command_sources import CommandSourceWatch
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import INT64_MAX, declare_parameter
@@ -170,19 +170,20 @@ class SimNode(Node):
             self.twin.release()
 
     def prepare_messages(self):
-        """The outgoing messages, built once: a tick only fills in what changes."""
-        self.stamp = Time()
-        self.imu_message = Imu()
-        self.imu_message.header.stamp = self.stamp
-        self.imu_message.header.frame_id = self.frame_id
-        self.imu_message.orientation_covariance[0] = -1.0
+        """The outgoing messages, serialized once: a tick writes only its numbers (balbot_node.cdr_output)."""
+        imu = Imu()
+        imu.header.frame_id = self.frame_id
+        imu.orientation_covariance[0] = -1.0
         for index in (0, 4, 8):
-            self.imu_message.angular_velocity_covariance[index] = self.gyro_variance
-            self.imu_message.linear_acceleration_covariance[index] = self.accel_variance
-        self.joint_message = JointState(name=list(WHEEL_JOINTS))
-        self.joint_message.header.stamp = self.stamp
-        self.truth_message = JointState(name=list(STATE_JOINTS))
-        self.truth_message.header.stamp = self.stamp
+            imu.angular_velocity_covariance[index] = self.gyro_variance
+            imu.linear_acceleration_covariance[index] = self.accel_variance
+        self.imu_cdr = CdrTemplate(imu, [*STAMP_FIELDS, 'angular_velocity.x', 'angular_velocity.y',
+                                         'angular_velocity.z', 'linear_acceleration.x', 'linear_acceleration.y',
+                                         'linear_acceleration.z'])
+        self.joint_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), position=[0.0, 0.0], velocity=[0.0, 0.0]),
+                                     [*STAMP_FIELDS, 'position', 'velocity'])
+        truth = JointState(name=list(STATE_JOINTS), position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])
+        self.truth_cdr = CdrTemplate(truth, [*STAMP_FIELDS, 'position', 'velocity', 'effort'])
 
     def now_ns(self):
         """The node's clock [ns]; plain integers are cheaper than rclpy Time arithmetic at 1 kHz."""
@@ -275,7 +276,7 @@ class SimNode(Node):
             return
         self.last_sensed = self.twin.time
         stamp_ns = self.origin + int(self.twin.time * 1e9)
-        self.stamp.sec, self.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        self.stamp = divmod(stamp_ns, 1_000_000_000)  # (sec, nanosec)
         self.sample_stamps.append(stamp_ns)
         self.publish_sensors()
         if self.command_received is not None and not self.command_is_fresh():
@@ -292,24 +293,18 @@ class SimNode(Node):
         ``wheel_timeout`` it found them stale and dropped the first sample.
         """
         state = self.twin.state
+        sec, nanosec = self.stamp
         angle, wheel_rate = self.encoder.read(state, self.twin.time)
-        self.joint_message.position = [angle, angle]
-        self.joint_message.velocity = [wheel_rate, wheel_rate]
-        self.joint_pub.publish(self.joint_message)
+        self.joint_pub.publish(self.joint_cdr.pack(sec, nanosec, (angle, angle), (wheel_rate, wheel_rate)))
 
         rate, accel = self.imu.read(state, self.twin.accelerations, self.twin.time)
-        imu = self.imu_message
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = rate.tolist()
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = accel.tolist()
-        self.imu_pub.publish(imu)
+        self.imu_pub.publish(self.imu_cdr.pack(sec, nanosec, *rate.tolist(), *accel.tolist()))
 
         if self.truth_pub.get_subscription_count() == 0:
             return
-        truth = self.truth_message
-        truth.position = [float(state[0]), float(state[1])]
-        truth.velocity = [float(state[2]), float(state[3])]
-        truth.effort = [float(self.twin.applied.sum()), 0.0]
-        self.truth_pub.publish(truth)
+        phi, theta, phi_dot, theta_dot = state.tolist()
+        applied = float(self.twin.applied.sum())
+        self.truth_pub.publish(self.truth_cdr.pack(sec, nanosec, (phi, theta), (phi_dot, theta_dot), (applied, 0.0)))
 
     def on_reset(self, request, response):
         self.start_run()

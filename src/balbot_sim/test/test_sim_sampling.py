@@ -5,7 +5,9 @@ so the tick times are exact: no timing goes into the verdict.
 """
 
 import pytest
+from rclpy.serialization import deserialize_message
 from rclpy.time import Time
+from sensor_msgs.msg import Imu, JointState
 
 MS = 1_000_000  # ns
 START = 1_700_000_000 * 1_000_000_000  # ns
@@ -32,10 +34,14 @@ def sim():
     node.get_clock = lambda: clock
     node.rate = 1000.0  # the physics rate's default: a step per sample
     node.start_run()
-    node.imu_pub.publish = lambda message: stamps.append(message.header.stamp.sec * 10**9
-                                                         + message.header.stamp.nanosec)
+    node.imu_pub.publish = lambda data: stamps.append(stamp_ns(data, Imu))  # sim_node publishes CDR bytes
     yield node, clock, stamps
     node.destroy_node()
+
+
+def stamp_ns(data, message_type):
+    header = deserialize_message(data, message_type).header
+    return header.stamp.sec * 10**9 + header.stamp.nanosec
 
 
 def tick_at(node, clock, ns):
@@ -103,10 +109,10 @@ def test_each_instant_publishes_its_encoders_before_its_imu_sample_with_the_same
     node, clock, _ = sim
     published = []
 
-    def record(kind):
-        return lambda message: published.append((kind, message.header.stamp.sec * 10**9 + message.header.stamp.nanosec))
+    def record(kind, message_type):
+        return lambda data: published.append((kind, stamp_ns(data, message_type)))
 
-    node.imu_pub.publish, node.joint_pub.publish = record('imu'), record('joints')
+    node.imu_pub.publish, node.joint_pub.publish = record('imu', Imu), record('joints', JointState)
     for k in (1, 2, 3, 200):  # the last after a 197 ms stall
         tick_at(node, clock, k * MS)
     assert [kind for kind, _ in published] == ['joints', 'imu'] * 4
