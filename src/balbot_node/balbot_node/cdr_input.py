@@ -7,8 +7,10 @@ the delivery; rosbags' generated CDR reader takes about 60 µs
 (``bench/bench_delivery.py``: 260 against 204 µs per delivery). It is used
 where that pays: kalman_node's ``imu/data_raw``, once per sample on the
 robot and in the twin. For ``sensor_msgs/JointState`` the gain was 6-39 µs
-and rclpy's own serializer pads it beyond what rosbags accepts, so those
-subscriptions stay typed.
+in four runs, too little for the three JointState inputs to change path.
+(rosbags reads a JointState as it comes over the wire; it refuses what
+rclpy's ``serialize_message`` gives, 4-8 bytes longer: see
+:func:`balbot_node.cdr_output.wire_bytes`.)
 
 The decoded object has the message's field names (``header.stamp.sec``,
 ``angular_velocity.y``, ...), arrays as numpy arrays, so a callback reads it
