@@ -66,19 +66,23 @@ class CdrTemplate:
         little_endian = self.template[1] == 1  # the CDR encapsulation header: 0x0001 is CDR_LE
         order = '<' if little_endian else '>'
         self.writers = []
-        for path in fields:
+        found = []  # (parent, name, count or None, a value of another kind than the template's)
+        for index, path in enumerate(fields):
             parent, name = _parent(message, path)
             kind = parent.get_fields_and_field_types()[name]
             if kind in _SCALARS:
                 count, layout = None, struct.Struct(order + _SCALARS[kind])
+                other = 0.5 + index if kind == 'double' else 1000 + index
             elif kind == 'sequence<double>' or (kind.startswith('double[') and kind.endswith(']')):
                 count = len(getattr(parent, name))
                 layout = struct.Struct(f'{order}{count}d')
+                other = [0.25 * (index + k + 1) for k in range(count)]
             else:
                 raise ValueError(f'{path}: {kind} is not a number or an array of float64')
             offset = self._find(message, parent, name, count, layout)
             self.writers.append((layout.pack_into if count is None else _array_writer(layout), offset))
-        self._check(message, fields)
+            found.append((parent, name, other))
+        self._check(message, found)
 
     def pack(self, *values):
         """The message's bytes with ``values``, one per field in the order given (an array as a sequence)."""
@@ -89,44 +93,21 @@ class CdrTemplate:
 
     def _find(self, message, parent, name, count, layout):
         """Offset of the field in the template: where a sentinel value shows up in its bytes."""
-        original = getattr(parent, name)
         if count is None:
             sentinel = 1.2345678901234567e-300 if layout.format[-1] == 'd' else 0x5EC7_1E1A
-            setattr(parent, name, sentinel)
             marker = layout.pack(sentinel)
         else:
             sentinel = [1.2345678901234567e-300 * (k + 2) for k in range(count)]
-            setattr(parent, name, sentinel)
             marker = layout.pack(*sentinel)
-        try:
-            data = wire_bytes(message)
-        finally:
-            setattr(parent, name, original)
+        data = _wire_bytes_with(message, [(parent, name, sentinel)])
         offset = data.find(marker)
         if offset < 0 or data.find(marker, offset + 1) >= 0 or len(data) != len(self.template):
             raise ValueError(f'{name}: no single place in the serialized {self.message_type.__name__}')
         return offset
 
-    def _check(self, message, fields):
+    def _check(self, message, found):
         """Other values in every field: the packed bytes must be the serialization of the same message."""
-        values = []
-        for index, path in enumerate(fields):
-            parent, name = _parent(message, path)
-            original = getattr(parent, name)
-            kind = parent.get_fields_and_field_types()[name]
-            if kind in _SCALARS:
-                value = 0.5 + index if kind == 'double' else 1000 + index
-            else:
-                value = [0.25 * (index + k + 1) for k in range(len(original))]
-            values.append((parent, name, original, value))
-        try:
-            for parent, name, _, value in values:
-                setattr(parent, name, value)
-            expected = wire_bytes(message)
-        finally:
-            for parent, name, original, _ in values:
-                setattr(parent, name, original)
-        if self.pack(*(value for *_, value in values)) != expected:
+        if self.pack(*(other for *_, other in found)) != _wire_bytes_with(message, found):
             raise ValueError(f'the layout found for {self.message_type.__name__} does not give its serialization')
 
 
@@ -141,6 +122,18 @@ def wire_bytes(message):
             continue
         return bytes(TYPESTORE.serialize_cdr(values, name))
     raise ValueError(f'rosbags cannot read rclpy\'s serialization of {name}')
+
+
+def _wire_bytes_with(message, changes):
+    """:func:`wire_bytes` of ``message`` with ``(parent, name, value)`` set, then left as it was."""
+    originals = [(parent, name, getattr(parent, name)) for parent, name, _ in changes]
+    try:
+        for parent, name, value in changes:
+            setattr(parent, name, value)
+        return wire_bytes(message)
+    finally:
+        for parent, name, original in originals:
+            setattr(parent, name, original)
 
 
 def _parent(message, path):

@@ -4,6 +4,7 @@ That those are the bytes a typed publish sends is tests/integration/test_cdr_wir
 """
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -80,7 +81,7 @@ def test_fields_it_cannot_write_are_refused_when_built():
     template = CdrTemplate(JointState(position=[0.0]), [*STAMP_FIELDS, 'position'])
     with pytest.raises(ValueError):
         template.pack(1, 2)  # a value for every field
-    with pytest.raises(Exception):  # noqa: B017  (struct.error: the sequence's length is fixed)
+    with pytest.raises(struct.error):  # the sequence's length is fixed
         template.pack(1, 2, (0.0, 1.0))
 
 
