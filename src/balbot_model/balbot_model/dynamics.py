@@ -58,45 +58,55 @@ class WheeledPendulum:
         matrix[..., 1, 1] = self.body_term
         return matrix
 
-    def generalized_forces(self, state, torque, push_force=0.0, push_height=0.0):
+    def generalized_forces(self, cos_theta, phi_dot, theta_dot, torque, push_force=0.0, push_height=0.0):
         """Right-hand side of eq. 21 less c and g: eq. 22-24 plus a push, as (φ-row, θ-row) [N·m].
 
-        :param state: state vector(s), shape (..., 4), as an array.
+        Component-wise, like :meth:`accelerations`.
+
+        :param cos_theta: cos θ, the push's lever.
+        :param phi_dot: φ̇ [rad/s]. :param theta_dot: θ̇ [rad/s].
         :param torque: τ0, total motor torque on the wheels [N·m].
         :param push_force: horizontal force on the body, + forward [N] (the
             A.2 disturbance, horizontal component).
         :param push_height: where it acts, above the axle along the body [m].
         """
-        phi_dot, theta, theta_dot = state[..., PHI_DOT], state[..., THETA], state[..., THETA_DOT]
         hinge = self.body.bearing_damping * (phi_dot - theta_dot)
         floor = self.body.rolling_damping * phi_dot
         # A horizontal force F at height h on the body does virtual work
         # F·δx_point with x_point = Rφ + h sinθ.
         push_phi = push_force * self.body.wheel_radius
-        push_theta = push_force * push_height * np.cos(theta)
+        push_theta = push_force * push_height * cos_theta
         return torque - hinge - floor + push_phi, -torque + hinge + push_theta
 
-    def accelerations(self, state, torque, push_force=0.0, push_height=0.0):
+    def accelerations(self, theta, phi_dot, theta_dot, torque, push_force=0.0, push_height=0.0):
         """(φ̈, θ̈) from eq. 21 solved for q̈ [rad/s²], arguments as :meth:`generalized_forces`.
 
-        Cramer's rule on the 2×2 M(θ) of :meth:`mass_matrix`, written out: building the matrix
-        and stacking the rows cost more than the arithmetic for one state (the twin solves
-        this 4000 times a second).
+        The state comes as components, floats for one robot or arrays over a batch, so one
+        formula serves both: the twin integrates one robot 1000 times a second on floats,
+        where indexing a state array and building the result cost ten times the arithmetic.
+        Cramer's rule on the 2×2 M(θ) of :meth:`mass_matrix`, written out. ``np.sin`` and
+        ``np.cos`` rather than ``math``'s: the same function for floats and arrays gives the
+        same bits either way.
         """
-        theta, theta_dot = state[..., THETA], state[..., THETA_DOT]
-        force_phi, force_theta = self.generalized_forces(state, torque, push_force, push_height)
-        sin_theta = np.sin(theta)
-        rhs_phi = force_phi + self.coupling * sin_theta * theta_dot**2
+        sin_theta, cos_theta = np.sin(theta), np.cos(theta)
+        if type(theta) is float:  # not isinstance: numpy scalars are floats too, and slower at arithmetic
+            sin_theta, cos_theta = float(sin_theta), float(cos_theta)
+        force_phi, force_theta = self.generalized_forces(cos_theta, phi_dot, theta_dot, torque, push_force,
+                                                         push_height)
+        # θ̇·θ̇, not θ̇**2: on a float ** is C pow, which here is not always the correctly rounded
+        # square that numpy computes for arrays.
+        rhs_phi = force_phi + self.coupling * sin_theta * (theta_dot * theta_dot)
         rhs_theta = force_theta + self.gravity_term * sin_theta
         a, d = self.wheel_term, self.body_term
-        b = self.coupling * np.cos(theta) - self.body.geared_rotor_inertia
+        b = self.coupling * cos_theta - self.body.geared_rotor_inertia
         determinant = a * d - b * b
         return (d * rhs_phi - b * rhs_theta) / determinant, (a * rhs_theta - b * rhs_phi) / determinant
 
     def derivative(self, state, torque, push_force=0.0, push_height=0.0):
-        """ẋ = f(x, τ0) for the state vector documented above."""
+        """ẋ = f(x, τ0) for the state vector(s) documented above, shape (..., 4)."""
         state = np.asarray(state, dtype=float)
-        phi_ddot, theta_ddot = np.broadcast_arrays(*self.accelerations(state, torque, push_force, push_height))
+        phi_ddot, theta_ddot = np.broadcast_arrays(*self.accelerations(
+            state[..., THETA], state[..., PHI_DOT], state[..., THETA_DOT], torque, push_force, push_height))
         derivative = np.empty(phi_ddot.shape + (4,))
         derivative[..., :PHI_DOT] = state[..., PHI_DOT:]
         derivative[..., PHI_DOT] = phi_ddot
@@ -120,18 +130,39 @@ class WheeledPendulum:
         return self.kinetic_energy(state) + self.potential_energy(state)
 
 
-def rk4_step(dynamics, state, torque, dt, push_force=0.0, push_height=0.0, start_derivative=None):
-    """One classical Runge-Kutta step with τ0 and the push held over ``dt``.
+def rk4_components(dynamics, state, torque, dt, push_force=0.0, push_height=0.0, start=None):
+    """One classical Runge-Kutta step with τ0 and the push held over ``dt``, component-wise.
 
-    :param start_derivative: f(state) if the caller has it already (the twin
-        needs it for the IMU), saving one of the four evaluations.
+    ẋ = (φ̇, θ̇, φ̈, θ̈) and f does not depend on φ, so each stage k_i is its state's rates
+    and :meth:`WheeledPendulum.accelerations` there; the stages' φ is never needed.
+    Written out rather than over arrays: one robot's step is then arithmetic on floats.
+
+    :param state: (φ, θ, φ̇, θ̇), floats or arrays over a batch.
+    :param start: (φ̈, θ̈) at ``state`` if the caller has them already (the twin
+        needs them for the IMU), saving one of the four evaluations.
+    :returns: the state after the step, as components.
     """
 
-    def f(x):
-        return dynamics.derivative(x, torque, push_force, push_height)
+    def accelerations(theta, phi_dot, theta_dot):
+        return dynamics.accelerations(theta, phi_dot, theta_dot, torque, push_force, push_height)
 
-    k1 = f(state) if start_derivative is None else start_derivative
-    k2 = f(state + 0.5 * dt * k1)
-    k3 = f(state + 0.5 * dt * k2)
-    k4 = f(state + dt * k3)
-    return state + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    phi, theta, phi_dot, theta_dot = state
+    half = 0.5 * dt
+    phi_ddot1, theta_ddot1 = accelerations(theta, phi_dot, theta_dot) if start is None else start
+    phi_dot2, theta_dot2 = phi_dot + half * phi_ddot1, theta_dot + half * theta_ddot1
+    phi_ddot2, theta_ddot2 = accelerations(theta + half * theta_dot, phi_dot2, theta_dot2)
+    phi_dot3, theta_dot3 = phi_dot + half * phi_ddot2, theta_dot + half * theta_ddot2
+    phi_ddot3, theta_ddot3 = accelerations(theta + half * theta_dot2, phi_dot3, theta_dot3)
+    phi_dot4, theta_dot4 = phi_dot + dt * phi_ddot3, theta_dot + dt * theta_ddot3
+    phi_ddot4, theta_ddot4 = accelerations(theta + dt * theta_dot3, phi_dot4, theta_dot4)
+    sixth = dt / 6.0
+    return (phi + sixth * (phi_dot + 2.0 * phi_dot2 + 2.0 * phi_dot3 + phi_dot4),
+            theta + sixth * (theta_dot + 2.0 * theta_dot2 + 2.0 * theta_dot3 + theta_dot4),
+            phi_dot + sixth * (phi_ddot1 + 2.0 * phi_ddot2 + 2.0 * phi_ddot3 + phi_ddot4),
+            theta_dot + sixth * (theta_ddot1 + 2.0 * theta_ddot2 + 2.0 * theta_ddot3 + theta_ddot4))
+
+
+def rk4_step(dynamics, state, torque, dt, push_force=0.0, push_height=0.0):
+    """:func:`rk4_components` for state array(s) of shape (..., 4)."""
+    components = np.moveaxis(np.asarray(state, dtype=float), -1, 0)
+    return np.stack(rk4_components(dynamics, tuple(components), torque, dt, push_force, push_height), axis=-1)

@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from balbot_model import params
-from balbot_model.dynamics import WheeledPendulum
+from balbot_model.dynamics import WheeledPendulum, rk4_components, rk4_step
 from balbot_model.linearization import linearize
 
 SETS = ['paper_a1', 'mr_struggles_v1_1', 'simulink_a2']
@@ -79,3 +79,20 @@ def test_model_broadcasts_over_a_batch():
     batch = dynamics.derivative(states, torques)
     for i in range(2):
         np.testing.assert_allclose(batch[i], dynamics.derivative(states[i], torques[i]))
+
+
+def test_one_robot_on_floats_steps_as_the_batch_does_bit_for_bit():
+    """The twin's float path and the batch's array path are one formula: the same bits.
+
+    Over 20000 random states with a push, which catches a float path that squares θ̇ with
+    C pow (not always correctly rounded) where numpy's arrays multiply.
+    """
+    dynamics = WheeledPendulum(params.load('mr_struggles_v1_1').body)
+    rng = np.random.default_rng(7)
+    states = rng.uniform(-1.5, 1.5, (20000, 4)) * [1.0, 1.0, 20.0, 20.0]
+    torque, force, height, dt = 0.03, 2.5, 0.1, 1e-3
+    batch = rk4_step(dynamics, states, torque, dt, force, height)
+    one_by_one = np.array([rk4_components(dynamics, state.tolist(), torque, dt, force, height) for state in states])
+    np.testing.assert_array_equal(one_by_one, batch)
+    accelerations = np.array([dynamics.accelerations(*state[1:].tolist(), torque, force, height) for state in states])
+    np.testing.assert_array_equal(accelerations, dynamics.derivative(states, torque, force, height)[:, 2:])

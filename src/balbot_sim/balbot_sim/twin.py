@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from balbot_model.dynamics import PHI_DOT, THETA, THETA_DOT, WheeledPendulum, rk4_step
+from balbot_model.dynamics import PHI_DOT, THETA, THETA_DOT, WheeledPendulum, rk4_components
 from balbot_model.motor import GearedMotor
 
 
@@ -80,29 +80,37 @@ class Twin:
         """φ̇ − θ̇, what the motors and encoders see [rad/s]."""
         return self.state[PHI_DOT] - self.state[THETA_DOT]
 
-    def motor_limited(self, torque):
-        """Per-wheel torque within the battery/back-EMF and torque limits [N·m]."""
+    def motor_limited(self, torque, relative_speed):
+        """One wheel's torque within the battery/back-EMF and torque limits [N·m]."""
         drive = self.robot.drive
-        limited = self.motor.clip_torque(torque, drive.battery_voltage, self.relative_wheel_speed())
+        low, high = self.motor.torque_limits(drive.battery_voltage, relative_speed)
         per_wheel_cap = drive.torque_limit / self.robot.motor.count
-        return np.clip(limited, -per_wheel_cap, per_wheel_cap)
+        return min(max(min(max(torque, low), high), -per_wheel_cap), per_wheel_cap)
 
     def step(self, commanded):
-        """Advance one physics step with per-wheel commands ``commanded`` [N·m]."""
+        """Advance one physics step with per-wheel commands ``commanded`` [N·m].
+
+        On floats rather than arrays (:meth:`WheeledPendulum.accelerations`): a step with
+        numpy arrays of two and four took 200 µs, most of it building them.
+        """
         dt = self.physics_step
         tau = self.robot.drive.actuator_time_constant
         blend = 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
-        self.wheel_torque = self.wheel_torque + blend * (np.asarray(commanded, dtype=float) - self.wheel_torque)
-        self.applied = self.motor_limited(self.wheel_torque)
+        lagged = [old + blend * (float(new) - old) for old, new in zip(self.wheel_torque.tolist(), commanded,
+                                                                        strict=True)]
+        self.wheel_torque = np.array(lagged)
+        relative_speed = float(self.relative_wheel_speed())
+        self.applied = np.array([self.motor_limited(torque, relative_speed) for torque in lagged])
         if self.held or self.fallen:
             self.accelerations = np.zeros(2)
             self.time += dt
             return
         force, height = self.push_load()
         total = float(self.applied.sum())
-        start = self.dynamics.derivative(self.state, total, force, height)
-        self.accelerations = start[PHI_DOT:]
-        self.state = rk4_step(self.dynamics, self.state, total, dt, force, height, start_derivative=start)
+        state = self.state.tolist()
+        start = self.dynamics.accelerations(state[THETA], state[PHI_DOT], state[THETA_DOT], total, force, height)
+        self.accelerations = np.array(start)
+        self.state = np.array(rk4_components(self.dynamics, state, total, dt, force, height, start=start))
         self.time += dt
         if self.detect_fall():
             self.fallen = True
