@@ -62,7 +62,7 @@ from balbot_sim.twin import Push, Twin
 
 HELD = 'held at the initial state'
 MAX_CATCH_UP = 0.1  # s of simulated time per callback before we declare an overrun
-NO_COMMAND = np.zeros(2)
+NO_COMMAND = (0.0, 0.0)  # per wheel [N·m]
 # An instant this close to a physics step counts as on it: summed steps drift by ~1e-15 s, and
 # after an overrun the twin's steps line up with the sensor instants exactly.
 INSTANT_TOLERANCE = 1e-6  # s
@@ -186,21 +186,25 @@ class SimNode(Node):
         self.truth_cdr = CdrTemplate(truth, [*STAMP_FIELDS, 'position', 'velocity', 'effort'])
 
     def now_ns(self):
-        """The node's clock [ns]; plain integers are cheaper than rclpy Time arithmetic at 1 kHz."""
+        """The node's clock [ns]; plain integers are cheaper than rclpy Time arithmetic at 1 kHz.
+
+        Read once per callback and passed on: one reading costs 9 µs here, most of it building
+        the rclpy Time.
+        """
         return self.get_clock().now().nanoseconds
 
-    def simulated_target(self):
-        """Simulated time the twin should have reached now [s]."""
-        return (self.now_ns() - self.origin) * 1e-9 * self.real_time_factor
+    def simulated_target(self, now=None):
+        """Simulated time the twin should have reached at clock ``now`` [ns] (default: now) [s]."""
+        return ((self.now_ns() if now is None else now) - self.origin) * 1e-9 * self.real_time_factor
 
-    def sync(self, target=None):
-        """Integrate up to ``target`` (default: now) [s of simulated time] with the command currently held."""
+    def sync(self, now, target=None):
+        """Integrate up to ``target`` [s of simulated time] (default: clock ``now`` [ns]) with the command held."""
         if target is None:
-            target = self.simulated_target()
+            target = self.simulated_target(now)
         if target - self.twin.time > MAX_CATCH_UP:
             self.health.reject('physics_overrun')
             self.twin.time = target - MAX_CATCH_UP
-        command = self.command if self.command_is_fresh() else NO_COMMAND
+        command = self.command if self.command_is_fresh(now) else NO_COMMAND
         while self.twin.time + self.twin.physics_step <= target:
             self.release_when_due()
             self.push_when_due()
@@ -226,10 +230,11 @@ class SimNode(Node):
             height=self.get_parameter('push_height').value,
         )
 
-    def command_is_fresh(self):
+    def command_is_fresh(self, now):
+        """Whether the last command is within ``command_timeout`` of clock ``now`` [ns]."""
         if self.command_received is None:
             return False
-        age = (self.now_ns() - self.command_received) * 1e-9
+        age = (now - self.command_received) * 1e-9
         return age <= self.command_timeout
 
     def on_wheel_torque(self, message):
@@ -237,11 +242,11 @@ class SimNode(Node):
         if not all(joint in efforts for joint in WHEEL_JOINTS):
             self.health.reject('torque_names')
             return
-        command = np.array([efforts[joint] for joint in WHEEL_JOINTS])
-        if not np.all(np.isfinite(command)):
+        command = tuple(float(efforts[joint]) for joint in WHEEL_JOINTS)
+        if not all(math.isfinite(torque) for torque in command):
             self.health.reject('torque_not_finite')
             return
-        if np.max(np.abs(command)) > self.max_plausible_torque:
+        if max(abs(torque) for torque in command) > self.max_plausible_torque:
             self.health.reject('torque_implausible')
             return
         answers_a_sample = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec in self.sample_stamps
@@ -249,14 +254,16 @@ class SimNode(Node):
         if rejection is not None:
             self.health.reject(rejection)
             return
-        self.sync()  # the old command holds until this instant
+        now = self.now_ns()
+        self.sync(now)  # the old command holds until this instant
         self.command = command
-        self.command_received = self.now_ns()
+        self.command_received = now
         if answers_a_sample:
             self.answered_commands += 1
 
     def on_sensor_tick(self):
-        now = self.simulated_target()
+        clock = self.now_ns()
+        now = self.simulated_target(clock)
         if self.first_tick is None:
             self.first_tick = now  # the timer's phase: instants are first_tick + k / rate
         position = (now - self.first_tick) * self.rate
@@ -268,7 +275,7 @@ class SimNode(Node):
         if self.last_sample >= 0:
             self.samples_missed += sample - self.last_sample - 1
         self.last_sample = sample
-        self.sync(self.first_tick + sample / self.rate + INSTANT_TOLERANCE)
+        self.sync(clock, self.first_tick + sample / self.rate + INSTANT_TOLERANCE)
         if self.last_sensed is not None and self.twin.time <= self.last_sensed:
             # A torque command arriving before this late tick moved the twin past the instant,
             # and that state went out last time: nothing new to sense.
@@ -279,7 +286,7 @@ class SimNode(Node):
         self.stamp = divmod(stamp_ns, 1_000_000_000)  # (sec, nanosec)
         self.sample_stamps.append(stamp_ns)
         self.publish_sensors()
-        if self.command_received is not None and not self.command_is_fresh():
+        if self.command_received is not None and not self.command_is_fresh(clock):
             self.health.record('command', 'stale: zero torque')
         else:
             self.health.record('command', 'fresh' if self.command_received is not None else 'none yet')
@@ -323,7 +330,7 @@ class SimNode(Node):
         if not all(math.isfinite(v) for v in (push.force, push.duration, push.height)) or push.duration <= 0.0:
             response.success, response.message = False, f'invalid push parameters {push}'
             return response
-        self.sync()
+        self.sync(self.now_ns())
         self.twin.start_push(push)
         response.success, response.message = True, f'pushing {push.force} N for {push.duration} s at {push.height} m'
         return response
