@@ -13,6 +13,8 @@ from sensor_msgs.msg import Imu, JointState
 from balbot_node.client import wait_until
 from harness import imu_message, wheels_message
 
+TORQUE_REJECTIONS = ('names', 'not_finite', 'implausible', 'undecodable')
+
 
 def latest_values(probe, hardware_id, timeout=15.0):
     """Key-values of the newest DiagnosticStatus from ``hardware_id``."""
@@ -56,6 +58,7 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
     for message in bad:  # at a sensor's pace: six at once can overflow the subscription's depth of 5
         imu.publish(message)
         time.sleep(0.004)
+    wheels.publish(b'\x00\x01\x00\x00 not a JointState')
     for k in range(2, 100):
         wheels.publish(wheels_message(last + k * 0.005))
         imu.publish(imu_message(last + k * 0.005))
@@ -65,7 +68,7 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
                'kalman_node counting the absurd sample')
     values = latest_values(probe, 'balbot_estimator')
     for reason in ('imu_not_finite', 'imu_duplicate_stamp', 'imu_out_of_order', 'imu_absurd_accel',
-                   'imu_stamp_future', 'imu_undecodable'):
+                   'imu_stamp_future', 'imu_undecodable', 'wheels_undecodable'):
         assert values[f'rejected_{reason}'] == '1', values
     states = probe.received('state')
     assert all(math.isfinite(m.position[1]) for _, m in states)
@@ -124,16 +127,42 @@ def test_sim_node_rejects_bad_torque_commands(nodes, probe):
         torque.publish(bad)  # best effort: keep sending until the node has heard some
         torque.publish(unnamed)
         torque.publish(huge[sent % 2])
+        torque.publish(b'\x00\x01\x00\x00\xff\xff\xff\x7f no JointState')  # a serialized publish: any bytes
         sent += 1
         values = latest_values(probe, 'balbot_sim')
-        counts = [int(values.get(f'rejected_torque_{reason}', 0)) for reason in ('names', 'not_finite', 'implausible')]
+        counts = [int(values.get(f'rejected_torque_{reason}', 0)) for reason in TORQUE_REJECTIONS]
         return min(counts) >= 3
 
     wait_until(rejected_all, 20.0, 'sim_node counting every kind of bad torque')
     values = latest_values(probe, 'balbot_sim')
-    assert all(int(values[f'rejected_torque_{reason}']) <= sent for reason in ('names', 'not_finite', 'implausible'))
+    assert all(int(values[f'rejected_torque_{reason}']) <= sent for reason in TORQUE_REJECTIONS)
     assert values['applied_torque'] == '0'
     assert sim.alive()
+
+
+def test_lqr_node_counts_undecodable_states_and_answers_the_next_good_one(nodes, probe):
+    controller = nodes('balbot_controller.lqr_node', params={'autostart': True})
+    probe.subscribe('diagnostics', DiagnosticArray, qos=10)
+    probe.subscribe('wheel_torque', JointState)
+    state = probe.node.create_publisher(JointState, 'state', qos_profile_sensor_data)
+    wait_until(lambda: state.get_subscription_count() > 0, 30.0, 'lqr_node subscribed to state')
+    tilted = JointState(name=['wheel', 'pitch'], position=[0.0, math.radians(2.0)], velocity=[0.0, 0.0])
+
+    sent, seen = set(), {}
+
+    def answered_after_garbage():  # best effort: repeat until a garbage one was counted and a good one answered
+        state.publish(b'\x00\x01\x00\x00\x05\x00\x00\x00 no JointState')
+        tilted.header.stamp = probe.node.get_clock().now().to_msg()
+        sent.add((tilted.header.stamp.sec, tilted.header.stamp.nanosec))
+        state.publish(tilted)
+        seen['counted'] = int(latest_values(probe, 'balbot_controller').get('rejected_state_undecodable', 0))
+        seen['answers'] = sum((m.header.stamp.sec, m.header.stamp.nanosec) in sent and m.effort[0] != 0.0
+                              for _, m in probe.received('wheel_torque'))
+        return seen['counted'] >= 1 and seen['answers'] >= 1
+
+    wait_until(answered_after_garbage, 20.0,
+               lambda: f'lqr_node counting an undecodable state and answering a good one (seen: {seen})')
+    assert controller.alive()
 
 
 def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):

@@ -47,6 +47,7 @@ from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
 from balbot_model.linearization import linearize
+from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
@@ -108,7 +109,8 @@ class LqrNode(Node):
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
         self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
-        self.create_subscription(JointState, interface.TOPIC_STATE, self.on_state, SENSOR_STREAM)
+        create_cdr_subscription(self, JointState, interface.TOPIC_STATE, self.on_state, SENSOR_STREAM,
+                                lambda error: self.health.reject('state_undecodable'))
         self.create_service(SetBool, interface.SERVICE_ENABLE, self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         # Restarted by every state, so it fires only when a state is LATE_FACTOR periods late, never on time;
@@ -123,8 +125,8 @@ class LqrNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_state(self, message):
-        positions = dict(zip(message.name, message.position, strict=False))
-        velocities = dict(zip(message.name, message.velocity, strict=False))
+        positions = dict(zip(message.name, message.position.tolist(), strict=False))
+        velocities = dict(zip(message.name, message.velocity.tolist(), strict=False))
         if not all(joint in positions and joint in velocities for joint in STATE_JOINTS):
             self.health.reject('state_layout')
             return

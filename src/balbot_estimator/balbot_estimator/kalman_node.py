@@ -9,10 +9,10 @@ bias-corrected rates with the bias variance P[1,1] at
 angular_velocity_covariance[4]. ``imu/data`` is built only while someone
 subscribes to it.
 
-``imu/data_raw`` arrives as CDR bytes decoded by rosbags
-(:mod:`balbot_node.cdr_input`: about 56 µs less CPU per sample than rclpy's
-conversion); bytes that are no ``sensor_msgs/Imu`` are counted as
-``imu_undecodable``.
+Both inputs arrive as CDR bytes decoded by rosbags
+(:mod:`balbot_node.cdr_input`: about 56 µs less CPU per IMU sample than
+rclpy's conversion, 17 µs per JointState); bytes that do not decode are
+counted as ``imu_undecodable`` and ``wheels_undecodable``.
 
 All parameters are read at start-up only (read-only; a run-time change is
 refused with that reason). ``resync_angle`` and ``resync_time`` re-initialise
@@ -104,7 +104,8 @@ class KalmanNode(Node):
         self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_FILTERED, SENSOR_DATA)
         create_cdr_subscription(self, Imu, interface.TOPIC_IMU_RAW, self.on_imu, SENSOR_STREAM,
                                 lambda error: self.health.reject('imu_undecodable'))
-        self.create_subscription(JointState, interface.TOPIC_JOINT_STATES, self.on_joints, SENSOR_STREAM)
+        create_cdr_subscription(self, JointState, interface.TOPIC_JOINT_STATES, self.on_joints, SENSOR_STREAM,
+                                lambda error: self.health.reject('wheels_undecodable'))
         self.create_service(Trigger, interface.SERVICE_ESTIMATOR_RESET, self.on_reset)
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: estimator',
                                                 interface.HARDWARE_ESTIMATOR, self.refresh_diagnostics)
@@ -133,8 +134,8 @@ class KalmanNode(Node):
         return self.frame_templates[frame_id]
 
     def on_joints(self, message):
-        positions = dict(zip(message.name, message.position, strict=False))
-        velocities = dict(zip(message.name, message.velocity, strict=False))
+        positions = dict(zip(message.name, message.position.tolist(), strict=False))
+        velocities = dict(zip(message.name, message.velocity.tolist(), strict=False))
         if not all(joint in positions and joint in velocities for joint in WHEEL_JOINTS):
             self.health.reject('wheels_names')
             return

@@ -1,4 +1,4 @@
-"""kalman_node's IMU input as CDR bytes: the outputs are the bytes an rclpy Imu would have given."""
+"""kalman_node's inputs as CDR bytes: the outputs are the bytes rclpy messages would have given."""
 
 import math
 
@@ -53,16 +53,17 @@ def samples(count, rng):
         yield stamp, wheels, imu
 
 
-def test_imu_as_cdr_bytes_gives_the_outputs_of_the_rclpy_message_bit_for_bit(kalman_pair):
+def test_cdr_inputs_give_the_outputs_of_the_rclpy_messages_bit_for_bit(kalman_pair):
     from balbot_node.cdr_input import decoder
+    from balbot_node.cdr_output import wire_bytes
 
     (typed, typed_out), (raw, raw_out) = kalman_pair[0]
     clock = kalman_pair[1]
-    decode = decoder(Imu)
+    decode, decode_wheels = decoder(Imu), decoder(JointState)
     for stamp, wheels, imu in samples(400, np.random.default_rng(11)):
         clock[0] = stamp + 0.0004
         typed.on_joints(wheels)
-        raw.on_joints(wheels)
+        raw.on_joints(decode_wheels(wire_bytes(wheels)))
         typed.on_imu(imu)
         raw.on_imu(decode(serialize_message(imu)))
     assert len(typed_out) > 400  # a state and an imu/data per sample after the calibration

@@ -4,13 +4,13 @@ rclpy turns every received message into its Python class field by field.
 For ``sensor_msgs/Imu``, with its three covariance arrays, that is about
 120 µs of CPU per message on the project's two-core machine, almost half
 the delivery; rosbags' generated CDR reader takes about 60 µs
-(``bench/bench_delivery.py``: 260 against 204 µs per delivery). It is used
-where that pays: kalman_node's ``imu/data_raw``, once per sample on the
-robot and in the twin. For ``sensor_msgs/JointState`` the gain was 6-39 µs
-in four runs, too little for the three JointState inputs to change path.
-(rosbags reads a JointState as it comes over the wire; it refuses what
-rclpy's ``serialize_message`` gives, 4-8 bytes longer: see
-:func:`balbot_node.cdr_output.wire_bytes`.)
+(``bench/bench_delivery.py``: 260 against 204 µs per delivery). For a
+two-wheel ``sensor_msgs/JointState`` it is 22 against 39 µs (decoding alone,
+2026-12-17). Every input of the loop takes this path, once per sample each:
+kalman_node's ``imu/data_raw`` and ``joint_states``, lqr_node's ``state``
+and sim_node's ``wheel_torque``. (rosbags reads a JointState as it comes
+over the wire; it refuses what rclpy's ``serialize_message`` gives, 4-8
+bytes longer: see :func:`balbot_node.cdr_output.wire_bytes`.)
 
 The decoded object has the message's field names (``header.stamp.sec``,
 ``angular_velocity.y``, ...), arrays as numpy arrays, so a callback reads it

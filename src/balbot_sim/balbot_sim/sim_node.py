@@ -50,6 +50,7 @@ from balbot_model import interface, params
 from balbot_model.dynamics import STATE_NAMES
 from balbot_model.health import ERROR, WARN, Health
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
+from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
 from balbot_node.command_sources import CommandSourceWatch
 from balbot_node.diagnostics import DiagnosticsPublisher
@@ -131,8 +132,8 @@ class SimNode(Node):
         self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_RAW, SENSOR_DATA)
         self.joint_pub = self.create_publisher(JointState, interface.TOPIC_JOINT_STATES, SENSOR_DATA)
         self.truth_pub = self.create_publisher(JointState, interface.TOPIC_SIM_STATE, SENSOR_DATA)
-        self.create_subscription(JointState, interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque,
-                                 SENSOR_DATA)
+        create_cdr_subscription(self, JointState, interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque, SENSOR_DATA,
+                                lambda error: self.health.reject('torque_undecodable'))
         self.create_service(Trigger, interface.SERVICE_SIM_RESET, self.on_reset)
         self.create_service(Trigger, interface.SERVICE_SIM_RELEASE, self.on_release)
         self.create_service(Trigger, interface.SERVICE_SIM_PUSH, self.on_push)
@@ -238,11 +239,11 @@ class SimNode(Node):
         return age <= self.command_timeout
 
     def on_wheel_torque(self, message):
-        efforts = dict(zip(message.name, message.effort, strict=False))
+        efforts = dict(zip(message.name, message.effort.tolist(), strict=False))
         if not all(joint in efforts for joint in WHEEL_JOINTS):
             self.health.reject('torque_names')
             return
-        command = tuple(float(efforts[joint]) for joint in WHEEL_JOINTS)
+        command = tuple(efforts[joint] for joint in WHEEL_JOINTS)
         if not all(math.isfinite(torque) for torque in command):
             self.health.reject('torque_not_finite')
             return
