@@ -114,7 +114,10 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
     magnitudes = [torque / held for _, torque in after]
     assert all(0.0 <= m <= 1.0 for m in magnitudes), 'the bridge changed sign or grew'
     assert all(a >= b for a, b in zip(magnitudes, magnitudes[1:], strict=False)), 'the bridge is not monotonic'
-    assert any(0.0 < m < 1.0 for m in magnitudes), f'no ramp: the torque was cut, not ramped: {after[:14]}'
+    # Contiguous numbers after the answer: lqr_node published nothing else; a jump: the probe missed some.
+    assert any(0.0 < m < 1.0 for m in magnitudes), (
+        f'no ramp: the torque was cut, not ramped: {after[:14]}; sequence numbers from the answer on: '
+        f'{numbers[answered[-1]:answered[-1] + 15]}')
     assert max(age for age, _ in after) > 0.2, 'the bridge stopped sending'
     spacing = statistics.median(b - a for (a, _), (b, _) in zip(after, after[1:], strict=False))
     assert spacing == pytest.approx(PERIOD, rel=0.2), f'the bridge re-sent every {spacing * 1e3:.1f} ms'
