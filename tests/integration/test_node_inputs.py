@@ -64,11 +64,16 @@ def test_kalman_node_rejects_and_counts_bad_imu_samples(nodes, probe):
         imu.publish(imu_message(last + k * 0.005))
         time.sleep(0.004)
 
-    wait_until(lambda: 'rejected_imu_absurd_accel' in latest_values(probe, 'balbot_estimator'), 15.0,
-               'kalman_node counting the absurd sample')
+    reasons = ('imu_not_finite', 'imu_duplicate_stamp', 'imu_out_of_order', 'imu_absurd_accel', 'imu_stamp_future',
+               'imu_undecodable', 'wheels_undecodable')
+
+    def uncounted():  # diagnostics come at 1 Hz: one may be out before the last bad sample was taken
+        values = latest_values(probe, 'balbot_estimator')
+        return [reason for reason in reasons if f'rejected_{reason}' not in values]
+
+    wait_until(lambda: not uncounted(), 15.0, lambda: f'kalman_node counting {uncounted()}')
     values = latest_values(probe, 'balbot_estimator')
-    for reason in ('imu_not_finite', 'imu_duplicate_stamp', 'imu_out_of_order', 'imu_absurd_accel',
-                   'imu_stamp_future', 'imu_undecodable', 'wheels_undecodable'):
+    for reason in reasons:
         assert values[f'rejected_{reason}'] == '1', values
     states = probe.received('state')
     assert all(math.isfinite(m.position[1]) for _, m in states)
