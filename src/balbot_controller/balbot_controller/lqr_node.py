@@ -45,7 +45,7 @@ from balbot_model import interface, params
 from balbot_model.actuator import stall_limited_torque
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health
-from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
+from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS, joint_values
 from balbot_model.linearization import linearize
 from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
@@ -125,12 +125,12 @@ class LqrNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def on_state(self, message):
-        positions = dict(zip(message.name, message.position.tolist(), strict=False))
-        velocities = dict(zip(message.name, message.velocity.tolist(), strict=False))
-        if not all(joint in positions and joint in velocities for joint in STATE_JOINTS):
+        coordinates = joint_values(message, STATE_JOINTS, 'position', 'velocity')
+        if coordinates is None:
             self.health.reject('state_layout')
             return
-        state = [positions[name] for name in STATE_JOINTS] + [velocities[name] for name in STATE_JOINTS]  # [φ, θ, φ̇, θ̇]
+        positions, velocities = coordinates
+        state = positions + velocities  # [φ, θ, φ̇, θ̇]
         was_fallen = self.controller.fallen
         output = self.controller.compute(state)
         if output.reason == 'state_not_finite':

@@ -31,7 +31,7 @@ from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import interface, params
 from balbot_model.health import ERROR, WARN, Health
-from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
+from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS, joint_values
 from balbot_model.motor import GearedMotor
 from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
@@ -134,17 +134,11 @@ class KalmanNode(Node):
         return self.frame_templates[frame_id]
 
     def on_joints(self, message):
-        positions = dict(zip(message.name, message.position.tolist(), strict=False))
-        velocities = dict(zip(message.name, message.velocity.tolist(), strict=False))
-        if not all(joint in positions and joint in velocities for joint in WHEEL_JOINTS):
+        wheels = joint_values(message, WHEEL_JOINTS, 'position', 'velocity')
+        if wheels is None:
             self.health.reject('wheels_names')
             return
-        self.estimator.on_wheels(
-            stamp_seconds(message.header),
-            [positions[joint] for joint in WHEEL_JOINTS],
-            [velocities[joint] for joint in WHEEL_JOINTS],
-            self.now(),
-        )
+        self.estimator.on_wheels(stamp_seconds(message.header), *wheels, self.now())
 
     def on_imu(self, message):
         """One IMU sample, decoded from CDR or an rclpy Imu (the same field names)."""

@@ -1,4 +1,4 @@
-"""The names the nodes agree on over DDS (README "Interfaces"); plain strings, no rclpy.
+"""The names the nodes agree on over DDS (README "Interfaces"); plain data, no rclpy.
 
 ``joint_states`` and ``wheel_torque`` are sensor_msgs/JointState with one
 entry per wheel, :data:`WHEEL_JOINTS`, matched by name (the order in a
@@ -36,6 +36,7 @@ __all__ = [
     'KEY_CALIBRATING', 'KEY_ARMED', 'KEY_FALLEN', 'KEY_HELD', 'KEY_ANSWERED_COMMANDS', 'KEY_REALTIME',
     'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES', 'KEY_RECORDED_MESSAGES',
     'QOS_SENSOR_DATA', 'QOS_SENSOR_STREAM', 'STREAM_DEPTH', 'QOS_DIAGNOSTICS',
+    'joint_values',
 ]
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
@@ -78,3 +79,18 @@ QOS_SENSOR_DATA = {'reliability': 'best_effort', 'history': 'keep_last', 'depth'
 STREAM_DEPTH = 50
 QOS_SENSOR_STREAM = {**QOS_SENSOR_DATA, 'depth': STREAM_DEPTH}
 QOS_DIAGNOSTICS = {'reliability': 'reliable', 'history': 'keep_last', 'depth': 10, 'durability': 'volatile'}
+
+
+def joint_values(message, joints, *fields):
+    """Per field of a JointState (``'position'``, ...), the values of ``joints`` in that order, matched by name.
+
+    ``message`` is an rclpy JointState or one decoded by rosbags (arrays either way). None if a
+    joint has no value in a field: absent from ``name``, or its field shorter than ``name``.
+    """
+    rows = []
+    for field in fields:
+        values = dict(zip(message.name, getattr(message, field).tolist(), strict=False))
+        if not all(joint in values for joint in joints):
+            return None
+        rows.append([values[joint] for joint in joints])
+    return rows

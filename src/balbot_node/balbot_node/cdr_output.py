@@ -66,7 +66,7 @@ class CdrTemplate:
         little_endian = self.template[1] == 1  # the CDR encapsulation header: 0x0001 is CDR_LE
         order = '<' if little_endian else '>'
         self.writers = []
-        found = []  # (parent, name, count or None, a value of another kind than the template's)
+        found = []  # (parent, name, a value other than the template's) per field, for the self-check
         for index, path in enumerate(fields):
             parent, name = _parent(message, path)
             kind = parent.get_fields_and_field_types()[name]

@@ -49,7 +49,7 @@ from std_srvs.srv import Trigger
 from balbot_model import interface, params
 from balbot_model.dynamics import STATE_NAMES
 from balbot_model.health import ERROR, WARN, Health
-from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS
+from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS, joint_values
 from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
 from balbot_node.command_sources import CommandSourceWatch
@@ -194,9 +194,9 @@ class SimNode(Node):
         """
         return self.get_clock().now().nanoseconds
 
-    def simulated_target(self, now=None):
-        """Simulated time the twin should have reached at clock ``now`` [ns] (default: now) [s]."""
-        return ((self.now_ns() if now is None else now) - self.origin) * 1e-9 * self.real_time_factor
+    def simulated_target(self, now):
+        """Simulated time the twin should have reached at clock ``now`` [ns] [s]."""
+        return (now - self.origin) * 1e-9 * self.real_time_factor
 
     def sync(self, now, target=None):
         """Integrate up to ``target`` [s of simulated time] (default: clock ``now`` [ns]) with the command held."""
@@ -239,11 +239,11 @@ class SimNode(Node):
         return age <= self.command_timeout
 
     def on_wheel_torque(self, message):
-        efforts = dict(zip(message.name, message.effort.tolist(), strict=False))
-        if not all(joint in efforts for joint in WHEEL_JOINTS):
+        rows = joint_values(message, WHEEL_JOINTS, 'effort')
+        if rows is None:
             self.health.reject('torque_names')
             return
-        command = tuple(efforts[joint] for joint in WHEEL_JOINTS)
+        command = tuple(rows[0])  # per wheel [N·m]
         if not all(math.isfinite(torque) for torque in command):
             self.health.reject('torque_not_finite')
             return

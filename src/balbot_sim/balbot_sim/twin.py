@@ -80,12 +80,12 @@ class Twin:
         """φ̇ − θ̇, what the motors and encoders see [rad/s]."""
         return self.state[PHI_DOT] - self.state[THETA_DOT]
 
-    def motor_limited(self, torque, relative_speed):
-        """One wheel's torque within the battery/back-EMF and torque limits [N·m]."""
+    def motor_limited(self, torques):
+        """Per-wheel torques within the battery/back-EMF and torque limits [N·m]."""
         drive = self.robot.drive
-        low, high = self.motor.torque_limits(drive.battery_voltage, relative_speed)
-        per_wheel_cap = drive.torque_limit / self.robot.motor.count
-        return min(max(min(max(torque, low), high), -per_wheel_cap), per_wheel_cap)
+        low, high = self.motor.torque_limits(drive.battery_voltage, float(self.relative_wheel_speed()))
+        cap = drive.torque_limit / self.robot.motor.count
+        return [min(max(min(max(torque, low), high), -cap), cap) for torque in torques]
 
     def step(self, commanded):
         """Advance one physics step with per-wheel commands ``commanded`` [N·m].
@@ -99,8 +99,7 @@ class Twin:
         lagged = [old + blend * (float(new) - old) for old, new in zip(self.wheel_torque.tolist(), commanded,
                                                                         strict=True)]
         self.wheel_torque = np.array(lagged)
-        relative_speed = float(self.relative_wheel_speed())
-        self.applied = np.array([self.motor_limited(torque, relative_speed) for torque in lagged])
+        self.applied = np.array(self.motor_limited(lagged))
         if self.held or self.fallen:
             self.accelerations = np.zeros(2)
             self.time += dt

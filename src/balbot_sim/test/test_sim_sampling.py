@@ -71,7 +71,7 @@ def test_the_twin_never_runs_ahead_of_the_tick(sim):
     node, clock, stamps = sim
     for k in range(1, 200):
         tick_at(node, clock, k * MS + 900_000)  # the timer late in every step
-        assert node.twin.time <= node.simulated_target()
+        assert node.twin.time <= node.simulated_target(node.now_ns())
     assert len(stamps) == 199 and node.samples_missed == 0
 
 
