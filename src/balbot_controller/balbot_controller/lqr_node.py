@@ -21,7 +21,13 @@ Safety:
   control period, stamped with this node's clock (so it never counts as an
   answer to a state), and diagnostics hold an ERROR "no state for X s"
   once the bridge has run out;
-- zero torque on disarm and on shutdown.
+- zero torque on disarm and on shutdown;
+- a torque publish that takes longer than one control period is counted
+  (``publish_stalls``, ``longest_publish`` in diagnostics) and logged: the
+  middleware held the loop. Fast DDS does so for up to 1 s when a process
+  dies inside a shared-memory write to a reader this node also writes to
+  (README, "Reliability"); meanwhile the motor side's own command timeout
+  brakes the wheels.
 
 ``max_torque`` and ``fall_angle`` can be changed at run time within their
 ranges (at most the drive's stall torque, at most 90°); the rest is read at
@@ -102,6 +108,8 @@ class LqrNode(Node):
         self.saturated = 0
         self.state_gaps = 0
         self.bridged_outputs = 0
+        self.publish_stalls = 0
+        self.longest_publish = 0.0  # of the stalled publishes [s]
         self.in_gap = False  # the watchdog is bridging a gap in state
         # Built once; an output writes its stamp and efforts into the bytes (balbot_node.cdr_output)
         self.torque_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), effort=[0.0, 0.0]),
@@ -151,7 +159,14 @@ class LqrNode(Node):
 
     def publish_torque(self, torque, stamp):
         half = torque / 2.0
+        started = time.monotonic()
         self.torque_pub.publish(self.torque_cdr.pack(stamp.sec, stamp.nanosec, (half, half)))
+        took = time.monotonic() - started
+        if took > self.period:
+            self.publish_stalls += 1
+            self.longest_publish = max(self.longest_publish, took)
+            self.get_logger().warning(f'publishing {interface.TOPIC_WHEEL_TORQUE} took {took:.3f} s: the '
+                                      'middleware held the loop')
 
     def publish_zero(self):
         self.bridge.cut()
@@ -222,6 +237,8 @@ class LqrNode(Node):
         self.health.record('saturated_share', self.saturated / self.outputs if self.outputs else 0.0)
         self.health.record('state_gaps', self.state_gaps)
         self.health.record('bridged_outputs', self.bridged_outputs)
+        self.health.record(interface.KEY_PUBLISH_STALLS, self.publish_stalls)
+        self.health.record(interface.KEY_LONGEST_PUBLISH, self.longest_publish)
         if self.latency.samples:
             self.health.record(interface.KEY_LATENCY_P50, self.latency.percentile(0.5))
             self.health.record(interface.KEY_LATENCY_P99, self.latency.percentile(0.99))

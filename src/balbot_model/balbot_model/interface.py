@@ -34,7 +34,8 @@ __all__ = [
     'SERVICE_ENABLE', 'SERVICE_ESTIMATOR_RESET', 'SERVICE_SIM_RESET', 'SERVICE_SIM_RELEASE', 'SERVICE_SIM_PUSH',
     'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER', 'HARDWARE_RECORDER',
     'KEY_CALIBRATING', 'KEY_ARMED', 'KEY_FALLEN', 'KEY_HELD', 'KEY_ANSWERED_COMMANDS', 'KEY_REALTIME',
-    'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES', 'KEY_RECORDED_MESSAGES',
+    'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES', 'KEY_PUBLISH_STALLS',
+    'KEY_LONGEST_PUBLISH', 'KEY_RECORDED_MESSAGES',
     'QOS_SENSOR_DATA', 'QOS_SENSOR_STREAM', 'STREAM_DEPTH', 'QOS_DIAGNOSTICS',
     'joint_values',
 ]
@@ -71,6 +72,8 @@ KEY_LATENCY_P50 = 'latency_p50'  # controller: sensor stamp → torque since sta
 KEY_LATENCY_P99 = 'latency_p99'
 KEY_LATENCY_MAX = 'latency_max'
 KEY_LATENCY_SAMPLES = 'latency_samples'
+KEY_PUBLISH_STALLS = 'publish_stalls'  # controller: torque publishes that took longer than one period
+KEY_LONGEST_PUBLISH = 'longest_publish'  # controller: the longest of those [s]
 KEY_RECORDED_MESSAGES = 'messages'  # recorder: 'messages<topic>' is that topic's count, there once it records it
 
 QOS_SENSOR_DATA = {'reliability': 'best_effort', 'history': 'keep_last', 'depth': 5, 'durability': 'volatile'}
