@@ -178,10 +178,16 @@ def stamp(message):
     return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
 
 
-def watch_loop(probe):
-    """Subscribe to everything the loop tests look at."""
-    for topic, kind in (('sim/state', JointState), ('state', JointState), ('imu/data_raw', Imu),
-                        ('wheel_torque', JointState)):
+def watch_loop(probe, estimate=True):
+    """Subscribe to everything the loop tests look at.
+
+    :param estimate: also ``state``. A test that SIGKILLs the estimator leaves it out: Fast DDS's
+        shared-memory locks time out only after 1 s (README, "Reliability"), and a kill inside
+        the estimator's write to this probe would stall the probe, and every other writer to it,
+        lqr_node included, for that long.
+    """
+    topics = [('sim/state', JointState), ('imu/data_raw', Imu), ('wheel_torque', JointState)]
+    for topic, kind in topics + ([('state', JointState)] if estimate else []):
         probe.subscribe(topic, kind)
     probe.subscribe('diagnostics', DiagnosticArray, qos=DIAGNOSTICS_QOS)
 

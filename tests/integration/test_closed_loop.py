@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 
-from harness import run_twin_for, stamp, twin_time, wait_for_loop, wait_until, watch_loop
+from balbot_model import interface
+from harness import latest_status, run_twin_for, stamp, twin_time, values, wait_for_loop, wait_until, watch_loop
 
 PERIOD = 0.005  # control period of mr_struggles_v1_1 [s]
 START_TILT = math.radians(5.0)
@@ -73,9 +74,22 @@ def test_controller_balances_on_ground_truth(nodes, probe):
     assert_balanced(truth_after(probe, released), 10.0)
 
 
+def publish_stalls(probe):
+    """lqr_node's own count of torque publishes the middleware held longer than a period, for a failure."""
+    status = latest_status(probe, 'lqr_node')
+    reported = values(status) if status is not None else {}
+    return {key: reported.get(key) for key in (interface.KEY_PUBLISH_STALLS, interface.KEY_LONGEST_PUBLISH)}
+
+
 def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe):
-    """The degraded mode (balbot_controller.watchdog): hold the last torque, ramp it, then zero for good."""
-    watch_loop(probe)
+    """The degraded mode (balbot_controller.watchdog): hold the last torque, ramp it, then zero for good.
+
+    The probe does not read ``state`` (watch_loop's ``estimate``): a SIGKILL inside kalman_node's write to
+    it stalls the probe, or lqr_node's next write to it, for Fast DDS's 1 s lock timeout, and the ramp
+    goes unseen ("no ramp" twice before). Killing a flooding ``state`` publisher beside lqr_node: a 1 s
+    gap after 2 of 151 kills with the probe reading ``state``, after none of 120 without it.
+    """
+    watch_loop(probe, estimate=False)
     estimator = nodes('balbot_estimator.kalman_node')
     started = [estimator, nodes('balbot_controller.lqr_node', params={'autostart': True}),
                nodes('balbot_sim.sim_node', params=twin_params())]
@@ -117,7 +131,7 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
     # Contiguous numbers after the answer: lqr_node published nothing else; a jump: the probe missed some.
     assert any(0.0 < m < 1.0 for m in magnitudes), (
         f'no ramp: the torque was cut, not ramped: {after[:14]}; sequence numbers from the answer on: '
-        f'{numbers[answered[-1]:answered[-1] + 15]}')
+        f'{numbers[answered[-1]:answered[-1] + 15]}; lqr_node: {publish_stalls(probe)}')
     assert max(age for age, _ in after) > 0.2, 'the bridge stopped sending'
     spacing = statistics.median(b - a for (a, _), (b, _) in zip(after, after[1:], strict=False))
     assert spacing == pytest.approx(PERIOD, rel=0.2), f'the bridge re-sent every {spacing * 1e3:.1f} ms'
