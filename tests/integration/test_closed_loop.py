@@ -86,8 +86,9 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
 
     The probe does not read ``state`` (watch_loop's ``estimate``): a SIGKILL inside kalman_node's write to
     it stalls the probe, or lqr_node's next write to it, for Fast DDS's 1 s lock timeout, and the ramp
-    goes unseen ("no ramp" twice before). Killing a flooding ``state`` publisher beside lqr_node: a 1 s
-    gap after 2 of 151 kills with the probe reading ``state``, after none of 120 without it.
+    goes unseen ("no ramp" twice before). Killing a flooding ``state`` publisher beside lqr_node
+    (bench/bench_dead_writer.py and scratch runs): a gap of 0.6-1 s after 3 of 251 kills with the probe
+    reading ``state``, after none of 220 without it.
     """
     watch_loop(probe, estimate=False)
     estimator = nodes('balbot_estimator.kalman_node')
