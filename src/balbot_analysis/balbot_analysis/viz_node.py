@@ -83,10 +83,6 @@ _WHEEL, _PITCH = interface.STATE_JOINTS  # the names of phi and theta in state a
 _ROBOT, _GHOST = 'robot', 'estimate'
 
 
-def _stamp_ns(header):
-    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
-
-
 class VizNode(Node):
     """Subscribes to the loop's topics and serves them, and the posed robot, to Foxglove."""
 
@@ -168,12 +164,12 @@ class VizNode(Node):
         if not (math.isfinite(positions[_PITCH]) and math.isfinite(positions[_WHEEL])):
             self.health.reject(f'{which}_not_finite')  # a NaN pose would draw nothing sensible
             return
-        self.poses[which] = (time.monotonic(), _stamp_ns(message.header), positions[_PITCH], positions[_WHEEL])
+        self.poses[which] = (time.monotonic(), interface.stamp_ns(message.header), positions[_PITCH], positions[_WHEEL])
         self.new_pose = True
 
     def on_imu(self, message):
         a = message.linear_acceleration
-        self.accel_channel.log(scene.accel_tilt_message(_stamp_ns(message.header), (a.x, a.y, a.z), self.axes))
+        self.accel_channel.log(scene.accel_tilt_message(interface.stamp_ns(message.header), (a.x, a.y, a.z), self.axes))
 
     def publish_scene(self):
         """The posed robot: the truth while it arrives, the estimate beside it or alone."""

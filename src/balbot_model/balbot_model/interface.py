@@ -37,7 +37,7 @@ __all__ = [
     'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES', 'KEY_PUBLISH_STALLS',
     'KEY_LONGEST_PUBLISH', 'KEY_RECORDED_MESSAGES',
     'QOS_SENSOR_DATA', 'QOS_SENSOR_STREAM', 'STREAM_DEPTH', 'QOS_DIAGNOSTICS',
-    'joint_values',
+    'joint_values', 'stamp_ns',
 ]
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
@@ -97,3 +97,8 @@ def joint_values(message, joints, *fields):
             return None
         rows.append([values[joint] for joint in joints])
     return rows
+
+
+def stamp_ns(header):
+    """A message header's stamp in integer nanoseconds; ``header`` from rclpy or decoded by rosbags."""
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec

@@ -1,8 +1,8 @@
-"""joint_values: JointState entries matched by name, whatever their order."""
+"""joint_values: JointState entries matched by name, whatever their order; stamp_ns: a header's stamp."""
 
 import numpy as np
 
-from balbot_model.interface import WHEEL_JOINTS, joint_values
+from balbot_model.interface import WHEEL_JOINTS, joint_values, stamp_ns
 
 
 class Message:  # the fields the helper reads, as rosbags decodes them (numpy arrays)
@@ -23,3 +23,11 @@ def test_a_missing_joint_or_a_short_field_gives_none():
     short = Message(list(WHEEL_JOINTS), position=[1.0, 2.0], velocity=[10.0])
     assert joint_values(short, WHEEL_JOINTS, 'position') == [[1.0, 2.0]]
     assert joint_values(short, WHEEL_JOINTS, 'position', 'velocity') is None
+
+
+def test_a_stamp_is_exact_integer_nanoseconds():
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import Header
+
+    header = Header(stamp=Time(sec=1_797_000_000, nanosec=999_999_999))
+    assert stamp_ns(header) == 1_797_000_000_999_999_999  # a float of seconds would round this
