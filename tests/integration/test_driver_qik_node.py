@@ -175,6 +175,38 @@ def test_non_finite_torque_brakes_at_once_and_is_counted(nodes, probe, qik_emula
     torque.stop()
 
 
+def test_bytes_that_are_no_message_are_counted_and_do_not_brake(nodes, probe, qik_emulator):
+    """A serialized publisher on each input: counted per input; the controller's commands still drive."""
+    from rclpy.qos import qos_profile_sensor_data
+
+    emulator = qik_emulator()
+    watch_diagnostics(probe)
+    start_qik(nodes, emulator)
+    torque = SteadyPublisher(probe, JointState, 'wheel_torque', lambda: joint_message('effort', 0.01, 0.01), 100)
+    wait_until(lambda: driven(emulator), what='motors driven')
+    garbage = {reason: probe.node.create_publisher(JointState, topic, qos_profile_sensor_data)
+               for topic, reason in (('wheel_torque', 'torque_undecodable'),
+                                     ('joint_states', 'joint_states_undecodable'), ('state', 'state_undecodable'))}
+
+    def counted_all():  # best effort: keep sending until each input has counted some
+        for publisher in garbage.values():
+            publisher.publish(b'\x00\x01\x00\x00\xff\xff\xff\x7f no JointState')  # any bytes
+        reported = values(latest_qik_status(probe))
+        return all(int(reported.get(f'rejected_{reason}', 0)) >= 3 for reason in garbage)
+
+    wait_until(counted_all, 20.0, lambda: f'qik_node counting each of {list(garbage)}: '
+                                          f'{values(latest_qik_status(probe))}')
+    reported = values(latest_qik_status(probe))
+    # Not taken for a bad command (those brake): the bytes never reach the command's checks.
+    assert not any(key in reported for key in ('rejected_bad_names', 'rejected_non_finite_effort')), reported
+    wait_until(lambda: driven(emulator), what='motors driven by the good commands')
+    torque.stop()
+
+
+def latest_qik_status(probe):
+    return wait_for_status(probe, NAME, lambda status: True)
+
+
 def test_recovers_after_the_port_is_closed_and_reopened(nodes, probe, qik_emulator):
     emulator = qik_emulator()
     watch_diagnostics(probe)

@@ -14,7 +14,9 @@ written only where they differ (EEPROM): ``pwm_mode``, shut down on error
 this process dies. Then the motors brake until a fresh ``wheel_torque``.
 
 Safety: a ``wheel_torque`` older than ``cmd_timeout`` (by receive time), or
-one with non-finite or missing efforts, brakes the motors (speed 0). While a
+one with non-finite or missing efforts, brakes the motors (speed 0). Bytes
+that are no JointState, on any input, are counted (``torque_undecodable``,
+``joint_states_undecodable``, ``state_undecodable``) and do not brake. While a
 node other than ``controller_node`` publishes ``wheel_torque``, only
 commands answering one of the last ``state`` messages (their stamp, as
 lqr_node's torques carry it) are used (:mod:`balbot_model.command_source`). The
@@ -27,7 +29,6 @@ import math
 from collections import deque
 
 from rclpy.node import Node
-from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from balbot_driver import qik_protocol as qp
@@ -47,6 +48,7 @@ from balbot_driver.wheel_drive import WheelDrive
 from balbot_model import interface
 from balbot_model.health import WARN, Health
 from balbot_model.interface import WHEEL_JOINTS
+from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.command_sources import CommandSourceWatch
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.qos import SENSOR_DATA
@@ -144,9 +146,14 @@ class QikNode(Node):
         self.eeprom_writes = 0
         self.stale_stops = 0
         self.motors_driven = False
-        self.create_subscription(JointState, interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque, SENSOR_DATA)
-        self.create_subscription(JointState, interface.TOPIC_JOINT_STATES, self.on_joint_states, SENSOR_DATA)
-        self.create_subscription(JointState, interface.TOPIC_STATE, self.on_state, SENSOR_DATA)
+        # Bytes decoded by rosbags (balbot_node.cdr_input), so that bytes which are no message are counted.
+        # Not a reason to brake: a serialized publisher is not the controller, so it can't stop the wheels.
+        for topic, callback, reason in ((interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque, 'torque_undecodable'),
+                                        (interface.TOPIC_JOINT_STATES, self.on_joint_states,
+                                         'joint_states_undecodable'),
+                                        (interface.TOPIC_STATE, self.on_state, 'state_undecodable')):
+            create_cdr_subscription(self, JointState, topic, callback, SENSOR_DATA,
+                                    lambda error, reason=reason: self.health.reject(reason))
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: Qik 2s9v1', port)
         self.next_brake = 0.0
         # Staleness is checked every cmd_timeout / 10 (at most 5 ms), so a brake is at most 10 % late.
@@ -265,7 +272,7 @@ class QikNode(Node):
 
     def parse_torque(self, message):
         """{wheel: effort [N·m]} from a wheel_torque message, or a RejectedTorqueError."""
-        stamp = Time.from_msg(message.header.stamp).nanoseconds
+        stamp = interface.stamp_ns(message.header)
         if stamp and self.last_stamp is not None and stamp <= self.last_stamp:
             reason = 'out_of_order_stamp' if stamp < self.last_stamp else 'duplicate_stamp'
             raise RejectedTorqueError(reason, brake=False)
@@ -284,7 +291,7 @@ class QikNode(Node):
 
     def on_state(self, message):
         """Remember the stamp: a command carrying it answers this state (lqr_node's do)."""
-        self.state_stamps.append(Time.from_msg(message.header.stamp).nanoseconds)
+        self.state_stamps.append(interface.stamp_ns(message.header))
 
     def on_joint_states(self, message):
         names = list(message.name)

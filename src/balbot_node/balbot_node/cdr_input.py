@@ -8,7 +8,8 @@ the delivery; rosbags' generated CDR reader takes about 60 µs
 two-wheel ``sensor_msgs/JointState`` it is 22 against 39 µs (decoding alone,
 2026-12-17). Every input of the loop takes this path, once per sample each:
 kalman_node's ``imu/data_raw`` and ``joint_states``, lqr_node's ``state``
-and sim_node's ``wheel_torque``. (rosbags reads a JointState as it comes
+and sim_node's ``wheel_torque``; so do qik_node's three inputs, for the
+count of what does not decode. (rosbags reads a JointState as it comes
 over the wire; it refuses what rclpy's ``serialize_message`` gives, 4-8
 bytes longer: see :func:`balbot_node.cdr_output.wire_bytes`.)
 
