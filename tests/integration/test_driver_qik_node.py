@@ -175,6 +175,28 @@ def test_non_finite_torque_brakes_at_once_and_is_counted(nodes, probe, qik_emula
     torque.stop()
 
 
+def test_a_torque_without_both_wheels_or_with_extra_efforts_brakes_and_is_counted(nodes, probe, qik_emulator):
+    emulator = qik_emulator()
+    watch_diagnostics(probe)
+    start_qik(nodes, emulator)
+    bad = [None]
+
+    def command():
+        if bad[0] is None:
+            return joint_message('effort', 0.01, 0.01)
+        return JointState(name=bad[0][0], effort=bad[0][1])
+
+    torque = SteadyPublisher(probe, JointState, 'wheel_torque', command, 100)
+    for case in ((['left_wheel_joint'], [0.01]), (list(WHEELS), [0.01, 0.01, 0.01])):
+        bad[0] = None
+        wait_until(lambda: driven(emulator), what='motors driven')
+        bad[0] = case
+        wait_until(lambda: emulator.motor_state() == ((0, False), (0, False)), timeout=2.0,
+                   what=f'brake on {case}')
+    wait_for_count(probe, NAME, 'rejected_bad_names', 6)
+    torque.stop()
+
+
 def test_bytes_that_are_no_message_are_counted_and_do_not_brake(nodes, probe, qik_emulator):
     """A serialized publisher on each input: counted per input; the controller's commands still drive."""
     from rclpy.qos import qos_profile_sensor_data

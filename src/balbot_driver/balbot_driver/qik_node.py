@@ -47,7 +47,7 @@ from balbot_driver.timing import Backoff, Freshness
 from balbot_driver.wheel_drive import WheelDrive
 from balbot_model import interface
 from balbot_model.health import WARN, Health
-from balbot_model.interface import WHEEL_JOINTS
+from balbot_model.interface import WHEEL_JOINTS, joint_values
 from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.command_sources import CommandSourceWatch
 from balbot_node.diagnostics import DiagnosticsPublisher
@@ -276,10 +276,10 @@ class QikNode(Node):
         if stamp and self.last_stamp is not None and stamp <= self.last_stamp:
             reason = 'out_of_order_stamp' if stamp < self.last_stamp else 'duplicate_stamp'
             raise RejectedTorqueError(reason, brake=False)
-        names = list(message.name)
-        if len(message.effort) != len(names) or any(wheel not in names for wheel in WHEEL_JOINTS):
+        wheels = joint_values(message, WHEEL_JOINTS, 'effort')
+        if len(message.effort) != len(message.name) or wheels is None:
             raise RejectedTorqueError('bad_names', brake=True)
-        efforts = {wheel: float(message.effort[names.index(wheel)]) for wheel in WHEEL_JOINTS}
+        efforts = dict(zip(WHEEL_JOINTS, wheels[0], strict=True))
         if not all(math.isfinite(effort) for effort in efforts.values()):
             raise RejectedTorqueError('non_finite_effort', brake=True)
         rejection = self.command_sources.rejection(stamp in self.state_stamps)
@@ -294,11 +294,11 @@ class QikNode(Node):
         self.state_stamps.append(interface.stamp_ns(message.header))
 
     def on_joint_states(self, message):
-        names = list(message.name)
-        if len(message.velocity) != len(names) or any(wheel not in names for wheel in WHEEL_JOINTS):
+        wheels = joint_values(message, WHEEL_JOINTS, 'velocity')
+        if len(message.velocity) != len(message.name) or wheels is None:
             self.health.reject('joint_states_bad_names')
             return
-        speeds = {wheel: float(message.velocity[names.index(wheel)]) for wheel in WHEEL_JOINTS}
+        speeds = dict(zip(WHEEL_JOINTS, wheels[0], strict=True))
         if not all(math.isfinite(speed) for speed in speeds.values()):
             self.health.reject('joint_states_non_finite')
             return
