@@ -44,11 +44,11 @@ from balbot_controller.balance_controller import BalanceController
 from balbot_controller.lqr_design import design_lqr
 from balbot_controller.lqr_node import default_max_torque
 from balbot_estimator.balance_state import BalanceStateEstimator
-from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import params
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import Health
+from balbot_model.imu_axes import ImuAxes
 from balbot_model.linearization import linearize
 from balbot_node.share import robot_file
 from balbot_sim.sensors import EncoderModel, ImuModel

@@ -21,7 +21,7 @@ magnetometer, for rotations about the body's y axis only:
 * the first sample only initializes the orientation from the accelerometer.
 
 "Pitch only": the correction uses the accelerometer's x and z components
-(as :class:`balbot_estimator.imu_axes.ImuAxes` does), while the adaptive gain
+(as :class:`balbot_model.imu_axes.ImuAxes` does), while the adaptive gain
 and the steady-state check use the full vectors, as the 3-D filter does.
 Defaults are imu_tools' ROS node's: gain_acc 0.01, bias_alpha 0.01, bias
 estimation and adaptive gain on. REP-103 axes: x forward, z up, pitch θ

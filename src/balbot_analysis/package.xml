@@ -14,7 +14,6 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>balbot_model</exec_depend>
   <exec_depend>balbot_node</exec_depend>
-  <exec_depend>balbot_estimator</exec_depend>  <!-- viz_node: the accelerometer tilt as kalman_node measures it -->
   <exec_depend>urdfdom_py</exec_depend>  <!-- urdf_parser_py: viz_node reads the shapes from the URDF -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -46,7 +46,7 @@ from foxglove.messages import (
 )
 from foxglove.messages import Pose as FoxglovePose
 
-from balbot_estimator.imu_axes import ImuAxes
+from balbot_model.imu_axes import ImuAxes
 
 __all__ = [
     'WORLD_FRAME', 'SCENE_TOPIC', 'TRANSFORMS_TOPIC', 'ACCEL_TILT_TOPIC',
@@ -382,7 +382,7 @@ def accel_tilt(accel, axes=None):
     ----------
     accel : sequence of float
         Specific force (x, y, z) in ``imu_link`` [m/s²], as ``imu/data_raw`` carries it.
-    axes : balbot_estimator.imu_axes.ImuAxes, optional
+    axes : balbot_model.imu_axes.ImuAxes, optional
         The IMU's mounting; the default is REP-103 (x forward, z up), kalman_node's default.
 
     Returns
@@ -402,7 +402,7 @@ def accel_tilt_message(stamp_ns, accel, axes=None):
         The IMU sample's header stamp [ns].
     accel : sequence of float
         Specific force (x, y, z) [m/s²].
-    axes : balbot_estimator.imu_axes.ImuAxes, optional
+    axes : balbot_model.imu_axes.ImuAxes, optional
         As :func:`accel_tilt`.
 
     Returns

@@ -57,9 +57,9 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import Imu, JointState
 
 from balbot_analysis import scene
-from balbot_estimator.imu_axes import ImuAxes
 from balbot_model import interface
 from balbot_model.health import Health
+from balbot_model.imu_axes import ImuAxes
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
 from balbot_node.qos import SENSOR_DATA

@@ -7,8 +7,8 @@ import pytest
 
 from balbot_analysis import scene
 from balbot_bringup import description
-from balbot_estimator.imu_axes import ImuAxes
 from balbot_model import params
+from balbot_model.imu_axes import ImuAxes
 
 SETS = params.available_sets()
 

@@ -11,8 +11,8 @@ import pytest
 from balbot_analysis import scene
 from balbot_analysis.recording import BALBOT_TOPICS
 from balbot_bringup import description, foxglove_layout
-from balbot_estimator.imu_axes import ImuAxes
 from balbot_model import params
+from balbot_model.imu_axes import ImuAxes
 
 BAG_TOPICS = {'/' + topic for topic in BALBOT_TOPICS}
 

@@ -87,7 +87,7 @@ class BalanceStateEstimator:
     """IMU + encoders → :class:`BalanceState`.
 
     :param kalman: a :class:`~balbot_estimator.tilt_kalman.TiltKalman`.
-    :param axes: an :class:`~balbot_estimator.imu_axes.ImuAxes`.
+    :param axes: an :class:`~balbot_model.imu_axes.ImuAxes`.
     :param health: where rejections are counted.
     :param calibration_samples: start-up gyro samples; 0 uses ``gyro_bias``.
     :param gyro_bias: pitch-rate bias when not calibrating [rad/s].

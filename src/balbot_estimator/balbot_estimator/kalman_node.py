@@ -27,10 +27,10 @@ from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
 from balbot_estimator.balance_state import BalanceStateEstimator
-from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import interface, params
 from balbot_model.health import ERROR, WARN, Health
+from balbot_model.imu_axes import ImuAxes
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS, joint_values
 from balbot_model.motor import GearedMotor
 from balbot_node.cdr_input import create_cdr_subscription

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from balbot_estimator.balance_state import BalanceStateEstimator
-from balbot_estimator.imu_axes import ImuAxes
 from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import params
 from balbot_model.health import Health
+from balbot_model.imu_axes import ImuAxes
 
 PERIOD = 0.005
 GRAVITY = 9.81

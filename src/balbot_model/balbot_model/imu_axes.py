@@ -4,6 +4,9 @@ Axes are given as signed names such as ``'+x'`` or ``'-z'``. The defaults
 are REP-103 ``imu_link`` axes (x forward, z up, pitch about +y). With them
 the accelerometer tilt is θ_acc = atan2(−a_forward, a_up): at rest, tilted
 forward by θ, the IMU reads a_forward = −g sinθ and a_up = g cosθ.
+
+kalman_node reads a mounting this way; the robot emulator (balbot_sim) writes
+one, with :meth:`ImuAxes.from_body`, so both speak of the same wiring.
 """
 
 import math
@@ -33,6 +36,16 @@ class ImuAxes:
         self.pitch = parse_axis(pitch)
         if len({self.forward[0], self.up[0], self.pitch[0]}) != 3:
             raise ValueError(f'forward {forward}, up {up} and pitch {pitch} must be three different axes')
+
+    def from_body(self, forward, left, up):
+        """The chip-axis vector (x, y, z) of a body vector given by its forward, left and up components.
+
+        The body's left axis is the pitch axis: a positive pitch rate is a rotation about it (REP-103).
+        """
+        chip = [0.0, 0.0, 0.0]
+        for (index, sign), value in ((self.forward, forward), (self.pitch, left), (self.up, up)):
+            chip[index] = sign * value
+        return chip
 
     def pitch_rate(self, rate):
         """Body pitch rate from the gyro vector [rad/s]."""
