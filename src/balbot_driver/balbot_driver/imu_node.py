@@ -24,10 +24,13 @@ and the read is retried with backoff. After ``io_error_timeout`` of
 failures the node reports an error and sets the chip up again, as after a
 brown-out, before it trusts its data; it never exits over a bus fault.
 
-Parameters (units in each description); ``bus_emulator: true`` replaces the
-bus by :class:`balbot_driver.emulators.mpu6050_emulator.Mpu6050Emulator`
-built from ``emulator_scenario`` (a YAML of its arguments), in this process:
-that is how the tests run the real node without a chip.
+Parameters (units in each description). ``bus_socket`` names the socket of
+an emulated bus in another process instead of ``/dev/i2c-<bus>``
+(:mod:`balbot_driver.emulators.i2c_socket`: the robot emulator of balbot_sim
+serves its MPU-6050 there). ``bus_emulator: true`` replaces the bus by
+:class:`balbot_driver.emulators.mpu6050_emulator.Mpu6050Emulator` built from
+``emulator_scenario`` (a YAML of its arguments), in this process: that is
+how the unit-level tests run the real node without a chip.
 """
 
 import math
@@ -100,6 +103,8 @@ class ImuNode(Node):
                                         low=0.0, high=math.inf)
         self.max_read_time = declare(self, 'max_read_time', 0.003, 'a burst read taking longer is dropped as '
                                      'late_read: its stamp would be off by more [s]', low=0.0001, high=1.0)
+        self.bus_socket = declare(self, 'bus_socket', '', "Unix socket of an emulated I2C bus to use instead of "
+                                  "/dev/i2c-<bus> (balbot_sim's emulator_node); '' for the real bus")
         self.use_emulator = declare(self, 'bus_emulator', False, 'test only: use the emulated register file')
         self.scenario = declare(self, 'emulator_scenario', '', 'test only: YAML arguments of the emulator')
 
@@ -125,7 +130,10 @@ class ImuNode(Node):
             self._apply,
         )
 
-        self.bus_name = f'/dev/i2c-{self.bus_number}' + (' (emulated)' if self.use_emulator else '')
+        if self.bus_socket:
+            self.bus_name = f'the emulated bus {self.bus_socket}'
+        else:
+            self.bus_name = f'/dev/i2c-{self.bus_number}' + (' (emulated)' if self.use_emulator else '')
         self.health = Health()
         declare_realtime(self, self.health)
         self.bus = None
@@ -192,6 +200,10 @@ class ImuNode(Node):
         )
 
     def _open_bus(self):
+        if self.bus_socket:
+            from balbot_driver.emulators.i2c_socket import SocketBus
+
+            return SocketBus(self.bus_socket, timeout=self.max_read_time + 0.1)
         if self.use_emulator:
             from balbot_driver.emulators.mpu6050_emulator import Mpu6050Emulator
 

@@ -30,10 +30,13 @@ class EncoderBoardEmulator(PtyDevice):
     :param counts: initial (left, right) counts.
     :param rates: (left, right) count rates [counts/s].
     :param reset_on_plug: zero the counts at every plug (Arduino auto-reset).
+    :param baud: the serial line's rate to model [bit/s] (:class:`PtyDevice`), None for instant bytes.
+    :param processing_time: from a command's last byte to the reply's first [s] (the firmware's loop).
     """
 
-    def __init__(self, link, counts=(0, 0), rates=(0.0, 0.0), reset_on_plug=False):
-        super().__init__(link)
+    def __init__(self, link, counts=(0, 0), rates=(0.0, 0.0), reset_on_plug=False, baud=None, processing_time=0.0):
+        super().__init__(link, baud)
+        self.processing_time = processing_time
         self._base = [float(c) for c in counts]
         self._rates = [float(r) for r in rates]
         self._since = time.monotonic()
@@ -66,10 +69,14 @@ class EncoderBoardEmulator(PtyDevice):
         with self.lock:
             self.faults.extend([fault] * replies)
 
+    def reset_counts(self, now):
+        """Zero both counts, as ``r`` and an Arduino's reset do."""
+        self._base, self._since = [0.0, 0.0], now
+
     def plugged(self):
         self._line.clear()
         if self.reset_on_plug:
-            self._base, self._since = [0.0, 0.0], time.monotonic()
+            self.reset_counts(time.monotonic())
 
     def received(self, data, now):
         for byte in data:
@@ -84,7 +91,7 @@ class EncoderBoardEmulator(PtyDevice):
             self.requests += 1
             self._reply(format_counts(*self.counts(now)), now)
         elif command == b'r':
-            self._base, self._since = [0.0, 0.0], now
+            self.reset_counts(now)
             self._reply(b'OK\r\n', now)
         elif command:
             self._reply(b'Invalid Command\r\n', now)
@@ -101,4 +108,4 @@ class EncoderBoardEmulator(PtyDevice):
             left, right = self.counts(now)
             line = format_counts(left + JUMP_COUNTS, right)
         self.replies.append((now, line))
-        self.send(line)
+        self.send(line, self.processing_time)

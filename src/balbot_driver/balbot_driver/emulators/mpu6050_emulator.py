@@ -10,7 +10,10 @@ like the chip on a Linux i2c-dev bus:
   WHO_AM_I 0x68, everything else 0. DEVICE_RESET restores that.
 - While asleep the data registers keep their last values (zeros after
   power-up). Awake, each 14-byte burst read from ACCEL_XOUT_H first loads
-  the next raw sample of ``samples`` (cycled), as if the chip had sampled.
+  the next raw sample of ``samples`` (cycled), as if the chip had sampled;
+  or, with ``source``, the sample ``source(registers)`` gives: the robot
+  emulator (balbot_sim) computes it from its physics and the ranges the
+  driver configured.
 
 Switches inject faults: ``fail_reads`` makes given burst reads (numbered
 from 0, counting failed ones; modulo ``fail_period`` if that is given) raise
@@ -44,6 +47,8 @@ class Mpu6050Emulator:
     :param who_am_i: what WHO_AM_I reads (0x68 for a real MPU-6050).
     :param absent: no chip at all: every transaction NACKs.
     :param samples: raw (ax, ay, az, temp, gx, gy, gz) int16 tuples, cycled.
+    :param source: instead of ``samples``, a callable taking the register file (a bytearray) and
+        returning one raw sample, called at each burst read.
     :param fail_reads: burst-read numbers that fail (ints or [first, stop) pairs).
     :param fail_period: if given, read n fails when n % fail_period is in fail_reads (slow_reads alike).
     :param slow_reads: burst-read numbers that take ``slow_read_time``, as fail_reads.
@@ -59,6 +64,7 @@ class Mpu6050Emulator:
         who_am_i=reg.EXPECTED_WHO_AM_I,
         absent=False,
         samples=((0,) * 7,),
+        source=None,
         fail_reads=(),
         fail_period=None,
         slow_reads=(),
@@ -73,6 +79,7 @@ class Mpu6050Emulator:
         self.samples = [tuple(int(v) for v in sample) for sample in samples]
         if not self.samples or any(len(sample) != 7 for sample in self.samples):
             raise ValueError('samples must be a non-empty list of 7 raw values (ax ay az temp gx gy gz)')
+        self.source = source
         self.fail_reads = _expand(fail_reads)
         self.fail_period = fail_period
         self.slow_reads = _expand(slow_reads)
@@ -142,7 +149,7 @@ class Mpu6050Emulator:
             self._record(op='burst_read', number=number, ok=False)
             raise
         if not self.asleep:
-            sample = self.samples[number % len(self.samples)]
+            sample = self.source(self.registers) if self.source else self.samples[number % len(self.samples)]
             self.registers[reg.ACCEL_XOUT_H : reg.ACCEL_XOUT_H + reg.DATA_BLOCK_LENGTH] = struct.pack('>7h', *sample)
         if numbered in self.slow_reads:
             time.sleep(self.slow_read_time)

@@ -6,8 +6,17 @@ A thread owns the master fd and hands every byte it reads to
 rule's stable name: :meth:`PtyDevice.unplug` closes the pty (the driver's
 next read or write fails as with a pulled cable) and :meth:`PtyDevice.plug`
 makes a new pty and points the link at it.
+
+A pty moves bytes at once; a UART moves ten bits a byte (start, eight data
+bits, stop) at its baud rate. With ``baud`` given, the device models the line:
+a byte from the driver reaches :meth:`PtyDevice.received` once its last bit
+would have arrived, and a reply reaches the driver once it would have been
+sent, each direction one byte after the other. The robot emulator
+(balbot_sim) needs that, so that the loop's latency includes what the serial
+lines cost on the robot.
 """
 
+import collections
 import errno
 import os
 import pty
@@ -21,12 +30,20 @@ class PtyDevice:
     """Base class: subclasses implement :meth:`received` and may override :meth:`tick`.
 
     :param link: path of the stable symlink to create (its directory must exist).
+    :param baud: the line's rate [bit/s] to model, or None for a pty's instant bytes.
     """
 
     POLL_PERIOD = 0.002  # s between tick() calls while the line is idle
+    BITS_PER_BYTE = 10  # start, 8 data, stop (8N1)
 
-    def __init__(self, link):
+    def __init__(self, link, baud=None):
+        if baud is not None and not baud > 0:
+            raise ValueError(f'baud must be > 0 bit/s, got {baud}')
         self.link = str(link)
+        self.byte_time = self.BITS_PER_BYTE / baud if baud else 0.0  # [s]
+        self._arriving = collections.deque()  # (due, byte) from the driver, still on the line
+        self._leaving = collections.deque()  # (due, bytes) to the driver, still on the line
+        self._line_in_free = self._line_out_free = 0.0  # when each direction's last byte is through
         self.lock = threading.RLock()
         self.master = None
         self.slave = None
@@ -80,20 +97,34 @@ class PtyDevice:
                 if fd is not None:
                     os.close(fd)
             self.master = self.slave = None
+            self._arriving.clear()
+            self._leaving.clear()
 
     @property
     def is_plugged(self):
         return self.master is not None
 
-    def send(self, data):
-        """Bytes from the device to the driver; dropped when unplugged or nobody reads."""
+    def send(self, data, after=0.0):
+        """Bytes from the device to the driver; dropped when unplugged or nobody reads.
+
+        :param after: the device starts sending this long from now [s] (its own processing time).
+            With a modelled line the bytes then take their transmission time too.
+        """
         with self.lock:
             if self.master is None:
                 return
-            try:
-                os.write(self.master, bytes(data))
-            except BlockingIOError:
-                pass  # the driver's input buffer is full: a UART would drop these too
+            if not self.byte_time and not after:
+                self._write(bytes(data))
+                return
+            start = max(time.monotonic() + after, self._line_out_free)
+            self._line_out_free = start + len(data) * self.byte_time
+            self._leaving.append((self._line_out_free, bytes(data)))
+
+    def _write(self, data):
+        try:
+            os.write(self.master, data)
+        except BlockingIOError:
+            pass  # the driver's input buffer is full: a UART would drop these too
 
     def received(self, data, now):
         """Bytes from the driver, as they arrive."""
@@ -109,12 +140,13 @@ class PtyDevice:
         while self._running:
             with self.lock:
                 master = self.master
+                wait = self._until_due(time.monotonic())
             if master is None:
                 time.sleep(self.POLL_PERIOD)
                 self._tick()
                 continue
             try:
-                readable, _, _ = select.select([master], [], [], self.POLL_PERIOD)
+                readable, _, _ = select.select([master], [], [], wait)
             except (OSError, ValueError):
                 continue  # closed by unplug() meanwhile
             data = b''
@@ -124,9 +156,38 @@ class PtyDevice:
                         data = self._read(master)
             now = time.monotonic()
             with self.lock:
+                if data and self.byte_time:
+                    self._on_the_line(data, now)
+                    data = b''
+                data += self._arrived(now)
                 if data:
                     self.received(data, now)
+                self._sent(now)
                 self.tick(now)
+
+    def _on_the_line(self, data, now):
+        """Queue bytes just written by the driver: each arrives one byte time after the one before."""
+        due = max(now, self._line_in_free)
+        for byte in data:
+            due += self.byte_time
+            self._arriving.append((due, byte))
+        self._line_in_free = due
+
+    def _arrived(self, now):
+        """The queued bytes whose last bit is in by ``now``."""
+        arrived = bytearray()
+        while self._arriving and self._arriving[0][0] <= now:
+            arrived.append(self._arriving.popleft()[1])
+        return bytes(arrived)
+
+    def _sent(self, now):
+        while self._leaving and self._leaving[0][0] <= now and self.master is not None:
+            self._write(self._leaving.popleft()[1])
+
+    def _until_due(self, now):
+        """How long the serve loop may wait for input: until the next byte is due, at most POLL_PERIOD."""
+        due = [queue[0][0] for queue in (self._arriving, self._leaving) if queue]
+        return max(0.0, min([self.POLL_PERIOD, *(d - now for d in due)]))
 
     def _tick(self):
         with self.lock:

@@ -46,16 +46,19 @@ class QikEmulator(PtyDevice):
     :param parameters: initial configuration parameters 0-3 (EEPROM contents).
     :param firmware_version: ASCII version it reports, '1' or '2'.
     :param autobaud: True if it starts in automatic baud detection (no fixed-baud jumper).
+    :param baud: the serial line's rate to model [bit/s] (:class:`PtyDevice`), None for instant bytes.
     """
 
-    def __init__(self, link, crc=False, parameters=FACTORY_PARAMETERS, firmware_version='2', autobaud=True):
-        super().__init__(link)
+    def __init__(self, link, crc=False, parameters=FACTORY_PARAMETERS, firmware_version='2', autobaud=True,
+                 baud=None):
+        super().__init__(link, baud)
         self.crc = crc
         self.parameters = list(parameters)
         self.firmware_version = firmware_version
         self.eeprom_writes = [0, 0, 0, 0]
         self.speeds = [0, 0]
         self.coasting = [True, True]
+        self.speed_commands = 0  # motor speed commands executed
         self.error_byte = 0
         self.error_history = 0  # every error bit ever set, for tests
         self.packets = []
@@ -211,6 +214,7 @@ class QikEmulator(PtyDevice):
             self._error(1 << 6)
             return
         self.speeds[motor], self.coasting[motor] = speed, False
+        self.speed_commands += 1
 
     def _error(self, bits):
         self.error_byte |= bits
