@@ -16,12 +16,13 @@ setup(
     maintainer_email='maintainers@balbot.dev',
     description=(
         'Simulated twin: integrates the nonlinear equations of motion and publishes the same sensor '
-        'topics as the robot.'
+        'topics as the robot; and the emulated robot, the same physics behind the robot\'s own devices.'
     ),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'sim_node = balbot_sim.sim_node:main',
+            'emulator_node = balbot_sim.emulator_node:main',
         ],
     },
 )

@@ -5,10 +5,16 @@ Quasi-static armature (L_a/R_a = 37 µs is far below every loop period)::
     i = (V − ω_m / k_n) / R_a          ω_m = N·ω, the motor shaft speed
     τ_wheel = η · N · k_t · i          per motor, at the wheel
 
+The robot emulator keeps the armature's own dynamics,
+L_a di/dt = V − ω_m/k_n − R_a i (:meth:`GearedMotor.current_step`), whose
+steady state is the line above.
+
 ω is the wheel's speed *relative to the body*, φ̇ − θ̇: the motor sits in the
 body, so back-EMF follows the relative speed. η is applied both ways (a
 simplification: a gearhead back-driven is less efficient still).
 """
+
+import math
 
 import numpy as np
 
@@ -46,6 +52,24 @@ class GearedMotor:
         """Armature current [A]."""
         back_emf = self.back_emf_per_wheel_speed * relative_speed
         return (voltage - back_emf) / self.params.terminal_resistance
+
+    @property
+    def electrical_time_constant(self):
+        """L_a / R_a [s]."""
+        return self.params.terminal_inductance / self.params.terminal_resistance
+
+    def current_step(self, current, voltage, relative_speed, dt):
+        """Armature current after ``dt`` [s] with the voltage and speed held over it [A].
+
+        The exact solution of L_a di/dt = V − ω_m/k_n − R_a i: it relaxes towards
+        :meth:`current` with :attr:`electrical_time_constant`.
+        """
+        steady = self.current(voltage, relative_speed)
+        return steady + (current - steady) * math.exp(-dt / self.electrical_time_constant)
+
+    def torque_from_current(self, current):
+        """Wheel torque of an armature current [N·m]."""
+        return self.params.gear_efficiency * self.params.gear_ratio * self.params.torque_constant * current
 
     def stall_torque(self, voltage):
         """Wheel torque at zero speed [N·m]."""

@@ -10,6 +10,9 @@ steps of ``physics_step``. Each wheel's torque command goes through
 2. what the motor can do: ±battery voltage less back-EMF at the wheel's
    speed relative to the body (:class:`balbot_model.motor.GearedMotor`),
    and at most ``drive.torque_limit`` / 2 per wheel.
+
+:class:`MotorDrivenTwin` is the same body driven by motor voltages, as the
+robot emulator drives it.
 """
 
 import math
@@ -87,19 +90,27 @@ class Twin:
         cap = drive.torque_limit / self.robot.motor.count
         return [min(max(min(max(torque, low), high), -cap), cap) for torque in torques]
 
-    def step(self, commanded):
-        """Advance one physics step with per-wheel commands ``commanded`` [N·m].
+    def drive(self, commanded, dt):
+        """Per-wheel torques the actuators put on the wheels during the next step [N·m].
 
-        On floats rather than arrays (:meth:`WheeledPendulum.accelerations`): a step with
-        numpy arrays of two and four took 200 µs, most of it building them.
+        Here the torque drive of the module docstring: ``commanded`` torques [N·m] through the lag and
+        the motor's limits. :class:`MotorDrivenTwin` drives by voltage instead.
         """
-        dt = self.physics_step
         tau = self.robot.drive.actuator_time_constant
         blend = 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
         lagged = [old + blend * (float(new) - old) for old, new in zip(self.wheel_torque.tolist(), commanded,
                                                                         strict=True)]
         self.wheel_torque = np.array(lagged)
-        self.applied = np.array(self.motor_limited(lagged))
+        return self.motor_limited(lagged)
+
+    def step(self, commanded):
+        """Advance one physics step with per-wheel commands ``commanded`` (what :meth:`drive` takes).
+
+        On floats rather than arrays (:meth:`WheeledPendulum.accelerations`): a step with
+        numpy arrays of two and four took 200 µs, most of it building them.
+        """
+        dt = self.physics_step
+        self.applied = np.array(self.drive(commanded, dt))
         if self.held or self.fallen:
             self.accelerations = np.zeros(2)
             self.time += dt
@@ -128,3 +139,29 @@ class Twin:
         for _ in range(steps):
             self.step(commanded)
         return steps
+
+
+class MotorDrivenTwin(Twin):
+    """The twin driven as the robot's motors are: by terminal voltage, not by torque.
+
+    Each wheel's motor takes a terminal voltage (the motor controller's duty times the battery), or
+    None while its bridge is open (coasting: no current). Its armature current follows
+    L_a di/dt = V − back-EMF − R_a i at the wheel's speed relative to the body
+    (:meth:`GearedMotor.current_step`), and the torque at the wheel is η·N·k_t·i. Voltages and
+    torques are in each wheel's forward sense: how a motor is mounted is the caller's wiring. The
+    controller's ``drive.torque_limit`` and ``actuator_time_constant`` play no part: on the robot
+    they are not physics.
+
+    The model is planar: the two wheels' torques add, and the yaw their difference would cause
+    is not modelled.
+    """
+
+    def reset(self):
+        super().reset()
+        self.currents = [0.0] * self.robot.motor.count  # armature current per wheel [A]
+
+    def drive(self, voltages, dt):
+        speed = float(self.relative_wheel_speed())
+        self.currents = [0.0 if voltage is None else self.motor.current_step(current, voltage, speed, dt)
+                         for current, voltage in zip(self.currents, voltages, strict=True)]
+        return [self.motor.torque_from_current(current) for current in self.currents]
