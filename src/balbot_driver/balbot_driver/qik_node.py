@@ -14,13 +14,18 @@ written only where they differ (EEPROM): ``pwm_mode``, shut down on error
 this process dies. Then the motors brake until a fresh ``wheel_torque``.
 
 Safety: a ``wheel_torque`` older than ``cmd_timeout`` (by receive time), or
-one with non-finite or missing efforts, brakes the motors (speed 0). Bytes
+one with non-finite or missing efforts, brakes the motors (speed 0). A
+command stamped no later than the one before is dropped (``out_of_order_stamp``,
+``duplicate_stamp``), answers to states and lqr_node's bridged outputs each in
+their own order: the two carry stamps of two clocks. Bytes
 that are no JointState, on any input, are counted (``torque_undecodable``,
 ``joint_states_undecodable``, ``state_undecodable``) and do not brake. While a
 node other than ``controller_node`` publishes ``wheel_torque``, only
 commands answering one of the last ``state`` messages (their stamp, as
-lqr_node's torques carry it) are used (:mod:`balbot_model.command_source`). The
-error byte is polled every ``error_poll_period`` and decoded into
+lqr_node's torques carry it) are used (:mod:`balbot_model.command_source`).
+Commands answering one of those states that reached the Qik are counted
+(``commands_answering_samples``, the readiness contract's proof that the
+controller's torques reach the motors). The error byte is polled every ``error_poll_period`` and decoded into
 diagnostics. A lost port is reported, the motors are treated as stopped,
 and it is reopened with backoff. On shutdown both motors coast.
 """
@@ -139,12 +144,15 @@ class QikNode(Node):
         self.command_sources = CommandSourceWatch(self, self.health)
         self.state_stamps = deque(maxlen=REMEMBERED_STATES)
         self.last_logged_fault = None
-        self.last_stamp = None
+        # The newest stamp of each stream: answers carry the state's (sensor) stamp, lqr_node's bridged outputs
+        # its own clock, later than the sample its next answer answers: one order for both would drop that answer.
+        self.last_stamps = {True: None, False: None}  # answers a state -> stamp [ns]
         self.next_error_poll = 0.0
         self.last_qik_error = None  # (time, text)
         self.error_counts = {name: 0 for name in qp.ERROR_BITS.values()}
         self.eeprom_writes = 0
         self.stale_stops = 0
+        self.answered_commands = 0  # commands answering a state that reached the Qik
         self.motors_driven = False
         # Bytes decoded by rosbags (balbot_node.cdr_input), so that bytes which are no message are counted.
         # Not a reason to brake: a serialized publisher is not the controller, so it can't stop the wheels.
@@ -154,7 +162,9 @@ class QikNode(Node):
                                         (interface.TOPIC_STATE, self.on_state, 'state_undecodable')):
             create_cdr_subscription(self, JointState, topic, callback, SENSOR_DATA,
                                     lambda error, reason=reason: self.health.reject(reason))
-        self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: Qik 2s9v1', port)
+        self.health.record('port', port)
+        self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: Qik 2s9v1',
+                                                interface.HARDWARE_DRIVE)
         self.next_brake = 0.0
         # Staleness is checked every cmd_timeout / 10 (at most 5 ms), so a brake is at most 10 % late.
         self.timer = self.create_timer(min(cmd_timeout / 10.0, 0.005), self.service)
@@ -258,8 +268,10 @@ class QikNode(Node):
     # --- commands --------------------------------------------------------
     def on_wheel_torque(self, message):
         now = monotonic()
+        stamp = interface.stamp_ns(message.header)
+        answers_a_state = stamp in self.state_stamps
         try:
-            efforts = self.parse_torque(message)
+            efforts = self.parse_torque(message, stamp, answers_a_state)
         except RejectedTorqueError as rejection:
             self.health.reject(rejection.reason)
             if rejection.brake:
@@ -268,25 +280,26 @@ class QikNode(Node):
             return
         self.torque.received(now)
         speeds = self.motor_speeds(efforts, now)
-        self._send_safely(lambda: self.drive(speeds), now)
+        if self._send_safely(lambda: self.drive(speeds), now) and answers_a_state:
+            self.answered_commands += 1
+            self.health.record(interface.KEY_ANSWERED_COMMANDS, self.answered_commands)
 
-    def parse_torque(self, message):
-        """{wheel: effort [N·m]} from a wheel_torque message, or a RejectedTorqueError."""
-        stamp = interface.stamp_ns(message.header)
-        if stamp and self.last_stamp is not None and stamp <= self.last_stamp:
-            reason = 'out_of_order_stamp' if stamp < self.last_stamp else 'duplicate_stamp'
-            raise RejectedTorqueError(reason, brake=False)
+    def parse_torque(self, message, stamp, answers_a_state):
+        """{wheel: effort [N·m]} from a wheel_torque message stamped ``stamp`` [ns], or a RejectedTorqueError."""
+        last = self.last_stamps[answers_a_state]
+        if stamp and last is not None and stamp <= last:
+            raise RejectedTorqueError('out_of_order_stamp' if stamp < last else 'duplicate_stamp', brake=False)
         wheels = joint_values(message, WHEEL_JOINTS, 'effort')
         if len(message.effort) != len(message.name) or wheels is None:
             raise RejectedTorqueError('bad_names', brake=True)
         efforts = dict(zip(WHEEL_JOINTS, wheels[0], strict=True))
         if not all(math.isfinite(effort) for effort in efforts.values()):
             raise RejectedTorqueError('non_finite_effort', brake=True)
-        rejection = self.command_sources.rejection(stamp in self.state_stamps)
+        rejection = self.command_sources.rejection(answers_a_state)
         if rejection is not None:
             raise RejectedTorqueError(rejection, brake=False)
         if stamp:
-            self.last_stamp = stamp
+            self.last_stamps[answers_a_state] = stamp
         return efforts
 
     def on_state(self, message):
@@ -334,12 +347,15 @@ class QikNode(Node):
         self.health.record('motor_speeds_m0_m1', '0 0')
 
     def _send_safely(self, send, now):
+        """``send()`` to a connected Qik; True if it went out."""
         if self.qik is None:
-            return  # not connected: the motors are treated as stopped
+            return False  # not connected: the motors are treated as stopped
         try:
             send()
         except PORT_ERRORS as error:
             self.on_port_lost(error, now)
+            return False
+        return True
 
     # --- diagnostics -----------------------------------------------------
     def poll_error_byte(self, now):

@@ -32,7 +32,7 @@ __all__ = [
     'TOPIC_IMU_RAW', 'TOPIC_JOINT_STATES', 'TOPIC_STATE', 'TOPIC_IMU_FILTERED', 'TOPIC_WHEEL_TORQUE',
     'TOPIC_SIM_STATE', 'TOPIC_DIAGNOSTICS',
     'SERVICE_ENABLE', 'SERVICE_ESTIMATOR_RESET', 'SERVICE_SIM_RESET', 'SERVICE_SIM_RELEASE', 'SERVICE_SIM_PUSH',
-    'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER', 'HARDWARE_RECORDER',
+    'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER', 'HARDWARE_DRIVE', 'HARDWARE_RECORDER',
     'KEY_CALIBRATING', 'KEY_ARMED', 'KEY_FALLEN', 'KEY_HELD', 'KEY_ANSWERED_COMMANDS', 'KEY_REALTIME',
     'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES', 'KEY_PUBLISH_STALLS',
     'KEY_LONGEST_PUBLISH', 'KEY_RECORDED_MESSAGES',
@@ -57,16 +57,19 @@ SERVICE_SIM_RESET = 'sim/reset'  # std_srvs/Trigger, sim_node
 SERVICE_SIM_RELEASE = 'sim/release'
 SERVICE_SIM_PUSH = 'sim/push'
 
-HARDWARE_SIM = 'balbot_sim'
+HARDWARE_SIM = 'balbot_sim'  # the simulated robot: sim_node (the twin) or emulator_node (the emulated robot)
 HARDWARE_ESTIMATOR = 'balbot_estimator'
 HARDWARE_CONTROLLER = 'balbot_controller'
+HARDWARE_DRIVE = 'balbot_drive'  # qik_node, the motor driver
 HARDWARE_RECORDER = 'bag'
 
 KEY_CALIBRATING = 'calibrating'  # estimator: True while it averages the gyro offset
 KEY_ARMED = 'armed'  # controller
 KEY_FALLEN = 'fallen'  # controller (latched) and twin (on the ground)
 KEY_HELD = 'held'  # twin: held by the "hand" until sim/release
-KEY_ANSWERED_COMMANDS = 'commands_answering_samples'  # twin: commands stamped with one of its own samples
+# The wheels' node: commands it applied that answer a sample of the loop (sim_node: stamped with one of its own
+# samples; qik_node: with one of the estimator's states, and sent to the Qik)
+KEY_ANSWERED_COMMANDS = 'commands_answering_samples'
 KEY_REALTIME = 'realtime'  # loop nodes: the scheduling they got
 KEY_LATENCY_P50 = 'latency_p50'  # controller: sensor stamp → torque since start [s]
 KEY_LATENCY_P99 = 'latency_p99'

@@ -70,7 +70,8 @@ LOOP_ENDPOINTS = (  # (publisher?, topic): the loop is closed only with a node a
 )
 
 LEVELS = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
-LOOP_ORDER = (interface.HARDWARE_SIM, interface.HARDWARE_ESTIMATOR, interface.HARDWARE_CONTROLLER)
+LOOP_ORDER = (interface.HARDWARE_SIM, interface.HARDWARE_ESTIMATOR, interface.HARDWARE_CONTROLLER,
+              interface.HARDWARE_DRIVE)
 TYPE_NAMES = {
     ParameterType.PARAMETER_NOT_SET: 'not set',
     ParameterType.PARAMETER_BOOL: 'bool',
@@ -354,11 +355,20 @@ def cmd_status(client, arguments):
         parts.append(f'{name}: {LEVELS.get(level, level)} {message}' + (f' [{", ".join(facts)}]' if facts else ''))
     parts += [f'{name}: STALE no diagnostics within {window:g} s' for name in silent]
     readiness = monitor.readiness
-    readiness.twin = any(hardware_id == interface.HARDWARE_SIM for _, _, hardware_id, _ in seen.values())
+    readiness.wheels = _wheels_node({hardware_id for _, _, hardware_id, _ in seen.values()})
     missing = readiness.missing()
     loop = 'loop: ready' if missing is None else f'loop: not ready: {missing}'
     parts.append(loop + (f' (not discovered: {", ".join(gaps)})' if gaps else ''))
     return ' | '.join(parts)
+
+
+def _wheels_node(hardware_ids):
+    """The hardware id whose node applies the torques among those reporting: qik_node on the robot's graph
+    (the emulated robot's emulator_node reports as the twin too), else sim_node, else None."""
+    for hardware_id in (interface.HARDWARE_DRIVE, interface.HARDWARE_SIM):
+        if hardware_id in hardware_ids:
+            return hardware_id
+    return None
 
 
 def _facts(hardware_id, values):

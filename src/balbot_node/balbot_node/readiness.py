@@ -11,8 +11,11 @@ of these hold:
 2. **controller**: lqr_node is armed and has answered ``answers`` states with
    torques that carry those states' stamps (degraded-mode outputs carry the
    controller's own clock and never count);
-3. **twin** (when there is one): sim_node reports ``answers`` applied
-   commands that carry the stamp of one of its own samples;
+3. **wheels** (when the graph has a node that applies the torques and
+   counts it): it reports ``answers`` applied commands that answer a sample of
+   the loop (``commands_answering_samples``). sim_node counts the commands
+   stamped with one of its own samples; on the robot's graph qik_node counts
+   those stamped with one of the estimator's states that it sent to the Qik;
 4. **recorder** (when the graph records): the recorder's diagnostics list
    every topic in ``recorded`` (``messages<topic>``), so it joins none of
    them while the robot balances. A reader that joins a loop topic can stop
@@ -40,6 +43,7 @@ from balbot_node.errors import NotReadyError
 __all__ = ['LoopReadiness', 'ReadinessMonitor']
 
 REMEMBERED_STATES = 2000  # state stamps kept to match torques against (10 s at 200 Hz)
+WHEEL_NODES = {interface.HARDWARE_SIM: 'sim_node', interface.HARDWARE_DRIVE: 'qik_node'}  # default names
 
 
 def _flag(values, key):
@@ -52,13 +56,14 @@ class LoopReadiness:
     :param answers: how many answered states (and twin-applied commands) prove it [-].
     :param estimator: require kalman_node's calibration to be over (False when the controller is fed
         the ground truth ``sim/state`` directly).
-    :param twin: require sim_node to have applied the answers.
+    :param wheels: the hardware id of the node that must have applied the answers
+        (``interface.HARDWARE_SIM`` for sim_node, ``HARDWARE_DRIVE`` for qik_node), None for no such link.
     :param recorded: fully qualified topics (``/state``, ...) the recorder must record first; () for none.
     """
 
-    def __init__(self, answers=50, estimator=True, twin=True, recorded=()):
+    def __init__(self, answers=50, estimator=True, wheels=interface.HARDWARE_SIM, recorded=()):
         self.needed = answers
-        self.estimator, self.twin = estimator, twin
+        self.estimator, self.wheels = estimator, wheels
         self.recorded = tuple(recorded)
         self.states = 0
         self.answered = 0
@@ -93,7 +98,7 @@ class LoopReadiness:
         with self._lock:
             estimator, estimator_values = self._node(interface.HARDWARE_ESTIMATOR, 'kalman_node')
             controller, controller_values = self._node(interface.HARDWARE_CONTROLLER, 'lqr_node')
-            twin, twin_values = self._node(interface.HARDWARE_SIM, 'sim_node')
+            twin, _ = self._node(interface.HARDWARE_SIM, 'sim_node')
             if self.estimator:
                 if interface.HARDWARE_ESTIMATOR not in self._status:
                     return f'no diagnostics from {estimator}: not running, or not discovered yet'
@@ -110,11 +115,12 @@ class LoopReadiness:
                 return f'{controller} has latched a fall: call enable'
             if not _flag(controller_values, interface.KEY_ARMED):
                 return f'{controller} is disarmed: call enable'
-            if self.twin:
-                applied = int(twin_values.get(interface.KEY_ANSWERED_COMMANDS, 0))
+            if self.wheels is not None:
+                wheels, wheel_values = self._node(self.wheels, WHEEL_NODES.get(self.wheels, self.wheels))
+                applied = int(wheel_values.get(interface.KEY_ANSWERED_COMMANDS, 0))
                 if applied < self.needed:
-                    return (f'{twin} applied {applied} commands answering its samples (needs {self.needed}): '
-                            f'wheel_torque from {controller} is not reaching it')
+                    return (f'{wheels} applied {applied} commands answering the loop\'s samples (needs '
+                            f'{self.needed}): wheel_torque from {controller} is not reaching it')
             if self.recorded:
                 return self._recorder_missing()
             return None
