@@ -31,7 +31,9 @@ launch_ros 0.26, Jazzy):
   (launch_ros ``evaluate_parameter_dict``): ``'0.15'`` is a double, ``''`` an
   error;
 - parameter files come first, in order, and the ``name``/``value`` parameters
-  after all of them (launch_ros gathers those into one file it passes last);
+  after all of them: launch_ros gathers those into one file, keyed by the
+  node's full name, which it passes last (:meth:`LaunchNode.inline_parameters`),
+  so they override the robot file's section for that node;
 - a namespace is made absolute (``''`` is ``/``).
 """
 
@@ -58,6 +60,7 @@ __all__ = [
     'package_share',
     'parse_cli_arguments',
     'read',
+    'write_inline_parameters',
     'yaml_text',
 ]
 
@@ -136,14 +139,32 @@ class LaunchNode:
         """The name the node is known by in messages: its name, else its executable."""
         return self.name or self.executable
 
-    def ros_arguments(self):
-        """The node's ROS arguments, in launch_ros's order: name, namespace, parameters, remaps.
+    def inline_parameters(self):
+        """The ``name``/``value`` parameters as one parameter file's document, as launch_ros writes it; None if none.
+
+        launch_ros (``Node._create_params_file_from_dict``) keys them by the node's fully qualified name when
+        the file gives both its name and namespace, else by ``/**``, and passes that file after every other.
+        Keyed by the node, they override what an earlier file's ``/**/<node>`` section says: a ``-p`` on the
+        command line would lose to that section (rcl applies a node's own section over the wildcard).
+        """
+        if not self.parameters:
+            return None
+        key = f'{self.namespace.rstrip("/")}/{self.name}' if self.name and self.namespace else '/**'
+        return {key: {'ros__parameters': dict(self.parameters)}}
+
+    def ros_arguments(self, inline_file=None):
+        """The node's ROS arguments, in launch_ros's order: name, namespace, parameter files, remaps.
+
+        Parameters
+        ----------
+        inline_file : str or Path, optional
+            Where :meth:`inline_parameters` was written; required when the node has such parameters. It
+            is the last ``--params-file``.
 
         Returns
         -------
         list of str
-            Starting with ``--ros-args``; inline parameters are ``-p name:=value`` with the value
-            written so that rcl reads back the same type (strings quoted).
+            Starting with ``--ros-args``.
         """
         arguments = ['--ros-args']
         if self.name is not None:
@@ -152,8 +173,10 @@ class LaunchNode:
             arguments += ['-r', f'__ns:={self.namespace}']
         for path in self.parameter_files:
             arguments += ['--params-file', path]
-        for name, value in self.parameters:
-            arguments += ['-p', f'{name}:={yaml_text(value)}']
+        if self.parameters:
+            if inline_file is None:
+                raise ValueError(f'{self.label}: its inline parameters need the file they were written to')
+            arguments += ['--params-file', str(inline_file)]
         for source, target in self.remaps:
             arguments += ['-r', f'{source}:={target}']
         return arguments
@@ -542,6 +565,19 @@ def _uniform(items, what, where):
         raise LaunchFileError(f'{where}: {what}: {items!r} is not a non-empty list of one type '
                               '(bool, int, float or string), which ros2 launch requires')
     return list(items)
+
+
+def write_inline_parameters(node, path):
+    """Write ``node``'s :meth:`~LaunchNode.inline_parameters` to ``path``; returns ``path``.
+
+    Each value as :func:`yaml_text` writes it, so that rcl reads back the type the launch file gave.
+    """
+    document = node.inline_parameters()
+    (key, section), = document.items()
+    lines = [f'{json.dumps(key)}:', '  ros__parameters:']
+    lines += [f'    {json.dumps(name)}: {yaml_text(value)}' for name, value in section['ros__parameters'].items()]
+    Path(path).write_text('\n'.join(lines) + '\n')
+    return path
 
 
 def yaml_text(value):

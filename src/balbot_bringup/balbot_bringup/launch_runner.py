@@ -12,9 +12,14 @@ looked up in balbot_bringup's ``share/launch``; a path also works.
 
 Each node's executable is found as ``ros2 run`` finds it,
 ``<prefix of the package in the ament index>/lib/<package>/<executable>``, and
-every one is found before the first starts, so a missing package (say
-robot_state_publisher, which has no wheel) stops the launch with its name and
-nothing running. The nodes start in the file's order as
+every one is found before the first starts, so a missing package stops the
+launch with its name and nothing running. The exceptions are
+:data:`NO_PIP_WHEEL`, the ROS packages the pip path cannot install
+(robot_state_publisher, joint_state_publisher): their nodes are left out with
+one line saying so, and the graph runs without TF. A node's ``name``/``value``
+parameters are written to a parameter file keyed by its full name and passed
+last, as launch_ros does, so that they override the robot file's section for
+that node. The nodes start in the file's order as
 :class:`~balbot_node.processes.NodeProcess` es, each in its own session with its
 output in a log file (``BALBOT_LOG_DIR``, default ``/tmp/balbot-logs``); the
 runner prints each one's pid and log.
@@ -34,6 +39,7 @@ node output goes to the log files, not the terminal.
 """
 
 import argparse
+import dataclasses
 import os
 import signal
 import subprocess
@@ -52,6 +58,10 @@ LOG_TAIL = 15  # lines of a dead node's log to print
 # Exit codes of a node that stopped as asked: 0, or the SIGINT itself when it came before the node's own
 # handler was in place (a node still importing when Ctrl-C came).
 STOPPED = (0, -signal.SIGINT)
+# ROS packages with no wheel for the pip path (REFERENCE §3): where one is not installed, its nodes are left
+# out, with one line saying so; on the robot (apt) they are installed and run. Any other missing package
+# still stops the launch.
+NO_PIP_WHEEL = ('joint_state_publisher', 'robot_state_publisher')
 
 
 def package_prefix(package):
@@ -92,9 +102,13 @@ def executable(package, name, prefix=package_prefix):
                           f'(it has: {", ".join(there) or "none"})')
 
 
-def command(node, prefix=package_prefix):
-    """The command line of a :class:`~balbot_bringup.launch_file.LaunchNode`: its executable and ROS arguments."""
-    return [str(executable(node.package, node.executable, prefix)), *node.ros_arguments()]
+def command(node, prefix=package_prefix, inline_file=None):
+    """The command line of a :class:`~balbot_bringup.launch_file.LaunchNode`: its executable and ROS arguments.
+
+    ``inline_file`` is where its inline parameters were written
+    (:func:`balbot_bringup.launch_file.write_inline_parameters`).
+    """
+    return [str(executable(node.package, node.executable, prefix)), *node.ros_arguments(inline_file)]
 
 
 class LaunchedNode(NodeProcess):
@@ -118,7 +132,7 @@ class LaunchedNode(NodeProcess):
         self.node = node
         self.module = node.label  # NodeProcess's name for the process in messages
         self.command = list(argv)
-        log_dir = Path(log_dir or os.environ.get('BALBOT_LOG_DIR', '/tmp/balbot-logs'))
+        log_dir = _log_dir(log_dir)
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f'{node.label}-{time.monotonic_ns()}.log'
         self._log = open(self.log_path, 'w')
@@ -140,18 +154,31 @@ class Launch:
     """
 
     def __init__(self, description, log_dir=None, prefix=package_prefix):
-        if not description.nodes:
-            raise LaunchFileError(f'{description.path.name}: no node to start with these arguments')
-        self.description = description
         self.log_dir = log_dir
         # Every executable before the first start: a missing one must leave nothing running.
-        self.commands = []
+        self.left_out = []  # packages the pip path cannot install, whose nodes run only where they are
+        nodes, self.commands = [], []
         for node in description.nodes:
+            if node.package in NO_PIP_WHEEL and not _installed(node.package, prefix):
+                self.left_out.append(node.package)
+                continue
             try:
-                self.commands.append(command(node, prefix))
+                self.commands.append(command(node, prefix, self._inline_file(node)))
             except LaunchFileError as error:
                 raise LaunchFileError(f'{description.path.name}: node {node.label}: {error}') from None
+            nodes.append(node)
+        if not nodes:
+            raise LaunchFileError(f'{description.path.name}: no node to start with these arguments')
+        self.description = dataclasses.replace(description, nodes=tuple(nodes))
         self.nodes = []
+
+    def _inline_file(self, node):
+        """Where ``node``'s inline parameters go, written now (None when it has none), as launch_ros does."""
+        if not node.parameters:
+            return None
+        folder = _log_dir(self.log_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        return launch_file.write_inline_parameters(node, folder / f'{node.label}-{time.monotonic_ns()}-params.yaml')
 
     def start(self, report=None):
         """Start every node in the file's order; returns the :class:`LaunchedNode` s.
@@ -212,6 +239,18 @@ class Launch:
         return codes
 
 
+def _log_dir(log_dir):
+    return Path(log_dir or os.environ.get('BALBOT_LOG_DIR', '/tmp/balbot-logs'))
+
+
+def _installed(package, prefix):
+    try:
+        prefix(package)
+    except LaunchFileError:
+        return False
+    return True
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -250,6 +289,9 @@ def main(argv=None):
         return 2
     # Both stop the launch, even when this process was started with SIGINT ignored (a shell's `&`):
     # the nodes then inherit the default disposition, not the ignored one.
+    if launch.left_out:
+        _say(f'{", ".join(launch.left_out)}: not installed (no pip wheel), running without '
+             f'{"them" if len(launch.left_out) > 1 else "it"}: no TF from this graph')
     previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     died = []
     try:

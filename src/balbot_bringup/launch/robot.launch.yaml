@@ -10,9 +10,17 @@
 # calibrates the gyro (100 samples, 0.5 s). The wiring (ports, I2C bus and
 # address, signs) is in the robot file, config/balbot.yaml.
 #
-# robot_state_publisher has no pip wheel: on the pip path the runner stops
-# with its name before starting anything; this file is for the native
-# (apt Jazzy) install on the robot.
+# emulate:=true runs the same graph off the robot: emulator_node (balbot_sim)
+# serves an emulated robot's Qik, encoder board and MPU-6050 in
+# emulator_dir, and the three drivers open those instead of the robot's
+# devices; everything else is unchanged, the robot file included. The
+# emulated robot starts held, as the twin does:
+#
+#   ./balbot launch robot.launch.yaml emulate:=true       (pip path)
+#   ./balbot op enable && ./balbot op release
+#
+# robot_state_publisher and joint_state_publisher have no pip wheel: on the
+# pip path the runner leaves them out, saying so in one line (no TF then).
 #
 # Only what the pip path's runner (balbot_bringup.launch_runner) reads is
 # used here, as in twin.launch.yaml.
@@ -47,6 +55,30 @@ launch:
     name: viz_host
     default: 0.0.0.0
     description: viz_node's listening address (every interface, so that a laptop reaches the robot)
+- arg:
+    name: emulate
+    default: 'false'
+    description: run the graph against an emulated robot (emulator_node) instead of the robot's devices (true/false)
+- arg:
+    name: emulator_dir
+    default: /tmp/balbot_emulator
+    description: with emulate:=true, where the emulated devices appear (two ptys and an I2C socket)
+- arg:
+    name: emulator_parameter_set
+    default: "''"
+    description: with emulate:=true, the parameter set the emulated robot is ('' is the robot file's parameter_set)
+- arg:
+    name: initial_tilt
+    default: '0.08726646259971647'
+    description: with emulate:=true, the tilt the emulated robot is held at [rad], a float (default 5 deg)
+- arg:
+    name: push_force
+    default: '0.15'
+    description: with emulate:=true, the force of a sim/push [N], a float (the A.2 disturbance)
+- arg:
+    name: push_duration
+    default: '0.1'
+    description: with emulate:=true, the length of a sim/push [s], a float
 
 # First, so that it is subscribed before the first sample flows.
 - node:
@@ -60,21 +92,44 @@ launch:
     - name: output
       value: $(var output)
 
+# The drivers, each twice: on the robot's devices, or (emulate:=true) on the emulator's.
 - node:
     pkg: balbot_driver
     exec: imu_node
     name: imu_node
     namespace: $(var namespace)
+    unless: $(var emulate)
     param:
     - from: $(var params_file)
+- node:
+    pkg: balbot_driver
+    exec: imu_node
+    name: imu_node
+    namespace: $(var namespace)
+    if: $(var emulate)
+    param:
+    - from: $(var params_file)
+    - name: bus_socket
+      value: $(var emulator_dir)/i2c.sock
 
 - node:
     pkg: balbot_driver
     exec: encoder_node
     name: encoder_node
     namespace: $(var namespace)
+    unless: $(var emulate)
     param:
     - from: $(var params_file)
+- node:
+    pkg: balbot_driver
+    exec: encoder_node
+    name: encoder_node
+    namespace: $(var namespace)
+    if: $(var emulate)
+    param:
+    - from: $(var params_file)
+    - name: port
+      value: $(var emulator_dir)/encoders
 
 # Brakes until wheel_torque arrives.
 - node:
@@ -82,8 +137,19 @@ launch:
     exec: qik_node
     name: qik_node
     namespace: $(var namespace)
+    unless: $(var emulate)
     param:
     - from: $(var params_file)
+- node:
+    pkg: balbot_driver
+    exec: qik_node
+    name: qik_node
+    namespace: $(var namespace)
+    if: $(var emulate)
+    param:
+    - from: $(var params_file)
+    - name: port
+      value: $(var emulator_dir)/qik
 
 - node:
     pkg: balbot_estimator
@@ -100,6 +166,32 @@ launch:
     namespace: $(var namespace)
     param:
     - from: $(var params_file)
+
+# The emulated robot, held until sim/release. Last of the loop, as sim_node in twin.launch.yaml: the
+# drivers retry until its devices exist, and the runner stops it first, so that the robot is caught
+# before its controller stops (with lqr_node gone first, it would fall at every stop).
+- node:
+    pkg: balbot_sim
+    exec: emulator_node
+    name: emulator_node
+    namespace: $(var namespace)
+    if: $(var emulate)
+    param:
+    - from: $(var params_file)
+    - name: emulated_parameter_set
+      value: $(var emulator_parameter_set)
+    - name: initial_state
+      value: '[0.0, $(var initial_tilt), 0.0, 0.0]'
+    - name: push_force
+      value: $(var push_force)
+    - name: push_duration
+      value: $(var push_duration)
+    - name: qik_port
+      value: $(var emulator_dir)/qik
+    - name: encoder_port
+      value: $(var emulator_dir)/encoders
+    - name: i2c_socket
+      value: $(var emulator_dir)/i2c.sock
 
 # The TF tree needs every joint of the URDF: the wheels (psi, joint_states from
 # encoder_node) and the body's pitch (theta, in the estimator's state). The

@@ -26,7 +26,7 @@ import yaml
 
 from balbot_bringup import launch_file
 from balbot_bringup.launch_file import LaunchFileError, load, parse_cli_arguments
-from balbot_bringup.launch_runner import Launch, command, executable
+from balbot_bringup.launch_runner import Launch, executable
 
 SOURCE = Path(__file__).resolve().parents[1]
 TWIN = SOURCE / 'launch' / 'twin.launch.yaml'
@@ -377,23 +377,36 @@ def prefix(tmp_path):
     return find
 
 
-def test_each_command_line_carries_the_files_params_file_params_name_and_namespace(prefix, tmp_path):
+def inline_document(argv):
+    """The launch_ros-style parameter file a command line passes last, read back."""
+    return yaml.safe_load(Path(argv[argv.index('--params-file', argv.index('--params-file') + 1) + 1]).read_text())
+
+
+def test_each_command_line_carries_the_files_params_file_name_namespace_and_its_inline_parameters(prefix, tmp_path):
     description = load(TWIN, {'record': 'true', 'output': 'out/run1', 'viz': 'true', 'namespace': 'robot1',
                               'params_file': '/tmp/mine.yaml', 'initial_tilt': '0.1'}, share=fake_share)
-    lines = {node.label: command(node, prefix) for node in description.nodes}
+    launch = Launch(description, log_dir=tmp_path / 'logs', prefix=prefix)
+    lines = {node.label: argv for node, argv in zip(launch.description.nodes, launch.commands, strict=True)}
 
-    def expected(package, executable_name, name, *inline):
-        return [f'{tmp_path}/{package}/lib/{package}/{executable_name}', '--ros-args', '-r', f'__node:={name}',
-                '-r', '__ns:=/robot1', '--params-file', '/tmp/mine.yaml', *inline]
+    def expected(package, executable_name, name, inline):
+        argv = lines[name]
+        head = [f'{tmp_path}/{package}/lib/{package}/{executable_name}', '--ros-args', '-r', f'__node:={name}',
+                '-r', '__ns:=/robot1', '--params-file', '/tmp/mine.yaml']
+        assert argv[:len(head)] == head
+        if inline is None:
+            assert argv == head
+            return
+        # launch_ros's file of the inline parameters, keyed by the node's full name, last of the files
+        assert argv[len(head):len(head) + 1] == ['--params-file'] and len(argv) == len(head) + 2
+        assert inline_document(argv) == {f'/robot1/{name}': {'ros__parameters': inline}}
 
-    assert lines == {
-        'recorder': expected('balbot_analysis', 'recorder_node', 'recorder', '-p', 'output:="out/run1"'),
-        'kalman_node': expected('balbot_estimator', 'kalman_node', 'kalman_node'),
-        'lqr_node': expected('balbot_controller', 'lqr_node', 'lqr_node', '-p', 'autostart:=true'),
-        'sim_node': expected('balbot_sim', 'sim_node', 'sim_node', '-p', 'initial_state:=[0.0, 0.1, 0.0, 0.0]',
-                             '-p', 'push_force:=0.15', '-p', 'push_duration:=0.1'),
-        'viz_node': expected('balbot_analysis', 'viz_node', 'viz_node', '-p', 'port:=8765', '-p', 'host:="127.0.0.1"'),
-    }
+    assert set(lines) == {'recorder', 'kalman_node', 'lqr_node', 'sim_node', 'viz_node'}
+    expected('balbot_analysis', 'recorder_node', 'recorder', {'output': 'out/run1'})
+    expected('balbot_estimator', 'kalman_node', 'kalman_node', None)
+    expected('balbot_controller', 'lqr_node', 'lqr_node', {'autostart': True})
+    expected('balbot_sim', 'sim_node', 'sim_node', {'initial_state': [0.0, 0.1, 0.0, 0.0], 'push_force': 0.15,
+                                                      'push_duration': 0.1})
+    expected('balbot_analysis', 'viz_node', 'viz_node', {'port': 8765, 'host': '127.0.0.1'})
 
 
 def test_inline_parameters_follow_every_params_file_and_remaps_come_last(prefix, tmp_path):
@@ -410,21 +423,44 @@ def test_inline_parameters_follow_every_params_file_and_remaps_come_last(prefix,
     - {from: state, to: estimate}
     - {from: imu/data, to: /imu/filtered}
 """)
-    argv = command(load(path, share=fake_share).nodes[0], prefix)
-    # PyYAML reads 1e-06 (no dot) as a string, as ros2 launch's YAML loader does: it stays one, quoted.
-    assert argv[1:] == ['--ros-args', '--params-file', 'first.yaml', '--params-file', 'second.yaml',
-                        '-p', 'word:="5"', '-p', 'rate:="1e-06"',
-                        '-r', 'state:=estimate', '-r', 'imu/data:=/imu/filtered']
+    launch = Launch(load(path, share=fake_share), log_dir=tmp_path / 'logs', prefix=prefix)
+    argv = launch.commands[0]
+    assert argv[1:6] == ['--ros-args', '--params-file', 'first.yaml', '--params-file', 'second.yaml']
+    assert argv[6] == '--params-file' and argv[8:] == ['-r', 'state:=estimate', '-r', 'imu/data:=/imu/filtered']
+    # No name and namespace given: launch_ros keys them by the wildcard. PyYAML reads 1e-06 (no dot) as a
+    # string, as ros2 launch's YAML loader does: it stays one.
+    assert yaml.safe_load(Path(argv[7]).read_text()) == {'/**': {'ros__parameters': {'word': '5', 'rate': '1e-06'}}}
 
 
 @pytest.mark.parametrize('value', [True, False, 0, -3, 0.1, 1e-6, 2.0, math.inf, 'out/run1', 'true', '5', '',
                                    'with "quotes" and spaces', [0.0, 0.0872], [1, 2], [True], ['a', 'true']])
-def test_an_inline_value_reads_back_as_yaml_with_its_type(value):
-    node = launch_file.LaunchNode('p', 'e', None, None, (), (('x', value),), ())
-    text = node.ros_arguments()[2].split(':=', 1)[1]
-    assert text == launch_file.yaml_text(value)
-    assert yaml.safe_load(text) == value
-    assert type(yaml.safe_load(text)) is type(value)
+def test_an_inline_value_reads_back_as_yaml_with_its_type(value, tmp_path):
+    node = launch_file.LaunchNode('p', 'e', 'n', '/', (), (('x', value),), ())
+    written = launch_file.write_inline_parameters(node, tmp_path / 'inline.yaml')
+    read_back = yaml.safe_load(written.read_text())['/n']['ros__parameters']['x']
+    assert read_back == value
+    assert type(read_back) is type(value)
+
+
+def test_inline_parameters_override_the_robot_files_section_for_that_node_in_rcl(tmp_path):
+    """What rcl makes of it (in this process, no graph): the robot file's /**/<node> section loses to them,
+    as under ros2 launch, where a ``-p`` would lose to that section."""
+    import rclpy
+
+    robot_file = tmp_path / 'robot.yaml'
+    robot_file.write_text('/**/qik_node:\n  ros__parameters:\n    port: /dev/serial0\n    baud: 38400\n')
+    node = launch_file.LaunchNode('p', 'e', 'qik_node', '/', (str(robot_file),), (('port', '/tmp/emulated/qik'),), ())
+    arguments = node.ros_arguments(launch_file.write_inline_parameters(node, tmp_path / 'inline.yaml'))
+    context = rclpy.Context()
+    rclpy.init(args=['e', *arguments], context=context)
+    try:
+        probe = rclpy.create_node('qik_node', context=context)
+        values = {name: probe.declare_parameter(name, default).value
+                  for name, default in (('port', ''), ('baud', 0))}
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    assert values == {'port': '/tmp/emulated/qik', 'baud': 38400}
 
 
 def test_the_executable_is_found_as_ros2_run_finds_it():
@@ -440,18 +476,41 @@ def test_the_executable_is_found_as_ros2_run_finds_it():
         executable('robot_state_publisher_x', 'robot_state_publisher')
 
 
-def test_a_launch_with_a_missing_executable_starts_nothing(prefix):
+def test_a_launch_leaves_out_only_the_packages_the_pip_path_cannot_install(prefix, tmp_path):
     description = load(ROBOT, share=fake_share)  # joint/robot_state_publisher are not in the fake install either
 
-    def partial(package):
-        if package in ('joint_state_publisher', 'robot_state_publisher'):
-            raise LaunchFileError(f'package {package} is not in the ament index')
-        return prefix(package)
+    def without(*missing):
+        def partial(package):
+            if package in missing:
+                raise LaunchFileError(f'package {package} is not in the ament index')
+            return prefix(package)
+        return partial
 
+    launch = Launch(description, log_dir=tmp_path, prefix=without('joint_state_publisher', 'robot_state_publisher'))
+    assert launch.left_out == ['joint_state_publisher', 'robot_state_publisher']
+    assert [node.label for node in launch.description.nodes] == ['imu_node', 'encoder_node', 'qik_node',
+                                                                 'kalman_node', 'lqr_node']
     # Launch resolves every command when it is made, before start() can run a first node.
-    with pytest.raises(LaunchFileError, match='^robot.launch.yaml: node joint_state_publisher: package '
-                                              'joint_state_publisher is not in the ament index$'):
-        Launch(description, prefix=partial)
+    with pytest.raises(LaunchFileError, match='^robot.launch.yaml: node imu_node: package '
+                                              'balbot_driver is not in the ament index$'):
+        Launch(description, prefix=without('balbot_driver', 'robot_state_publisher'))
+
+
+def test_the_robot_file_with_emulate_starts_the_emulator_and_points_the_drivers_at_it(prefix, tmp_path):
+    description = load(ROBOT, {'emulate': 'true', 'emulator_dir': '/tmp/em'}, share=fake_share)
+    nodes = {node.label: node for node in description.nodes}
+    assert list(nodes) == ['emulator_node', 'imu_node', 'encoder_node', 'qik_node', 'kalman_node', 'lqr_node',
+                           'joint_state_publisher', 'robot_state_publisher']
+    emulator = dict(nodes['emulator_node'].parameters)
+    assert {key: emulator[key] for key in ('qik_port', 'encoder_port', 'i2c_socket')} == {
+        'qik_port': '/tmp/em/qik', 'encoder_port': '/tmp/em/encoders', 'i2c_socket': '/tmp/em/i2c.sock'}
+    assert emulator['emulated_parameter_set'] == ''  # the robot file's parameter_set
+    assert dict(nodes['imu_node'].parameters) == {'bus_socket': '/tmp/em/i2c.sock'}
+    assert dict(nodes['encoder_node'].parameters) == {'port': '/tmp/em/encoders'}
+    assert dict(nodes['qik_node'].parameters) == {'port': '/tmp/em/qik'}
+    robot = {node.label: node for node in load(ROBOT, share=fake_share).nodes}
+    assert 'emulator_node' not in robot
+    assert all(not robot[name].parameters for name in ('imu_node', 'encoder_node', 'qik_node'))
 
 
 def test_a_bare_name_is_found_in_the_installed_share():
