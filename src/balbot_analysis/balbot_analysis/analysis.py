@@ -34,12 +34,18 @@ Choices, stated once:
   (``controller_*``): state stamp to its torque, every answered state since
   the node started or was last enabled, from its last ``diagnostics`` in the
   bag.
+- Outcome: the run *fell* when max |θ| of the run reached ``fall_angle``
+  (lqr_node's default, 45°), *did not settle* when |θ| never stayed within
+  the settle band, else it *balanced*; ``summary['outcome']`` holds the word
+  and one line saying why (``./balbot twin`` prints it and exits 1 unless
+  balanced).
 - Covariance (Fig. 19): the full 2×2 Kalman P is not in a standard message;
   ``imu/data`` carries P[0,0] in ``orientation_covariance[4]`` and P[1,1] in
   ``angular_velocity_covariance[4]``. The norm shown is that of diag(P),
   max(P[0,0], P[1,1]) (the 2-norm, as MATLAB's ``norm`` in A.2).
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,6 +69,7 @@ class AnalysisOptions:
     """:param wheel_radius: R [m]. :param max_torque: saturation limit per wheel [N·m].
     :param settle_band: |θ| band that counts as settled [rad]. :param start: run start
     after the first stamp [s], None to detect it. :param namespace: of the recorded topics.
+    :param fall_angle: |θ| at which the run counts as fallen [rad].
     """
 
     wheel_radius: float
@@ -71,6 +78,7 @@ class AnalysisOptions:
     settle_band: float
     start: float | None = None
     namespace: str = '/'
+    fall_angle: float = math.radians(45.0)  # lqr_node's default fall_angle
 
 
 def inferred_max_torque(robot):
@@ -102,7 +110,9 @@ def analyse(bag, options, required=()):
     t0_ns = min(int(s.stamp_ns.min()) for s in series.values())
     start_ns = _run_start(series, t0_ns, options.start)
     curves = {'t0_ns': t0_ns, 'start': (start_ns - t0_ns) * 1e-9, 'max_torque': options.max_torque}
+    tilt = _tilt(series, t0_ns, start_ns, options, curves)
     summary = {
+        'outcome': outcome(tilt, options),
         'bag': _bag_summary(bag),
         'options': {
             'wheel_radius_m': options.wheel_radius,
@@ -111,13 +121,27 @@ def analyse(bag, options, required=()):
             'settle_band_rad': options.settle_band,
             'run_start_s': curves['start'],
         },
-        'tilt': _tilt(series, t0_ns, start_ns, options, curves),
+        'tilt': tilt,
         'saturation': _saturation(series, t0_ns, start_ns, options, curves),
         'estimator': _estimator(series, t0_ns, curves),
         'latency': {**_latency(series, start_ns), **_controller_latency(bag, options.namespace)},
         'streams': _streams(bag),
     }
     return Analysis(summary, curves)
+
+
+def outcome(tilt, options):
+    """``{'result': 'balanced' | 'fell' | 'did_not_settle', 'reason': one line}`` of a run's tilt summary."""
+    worst, settled = tilt['max_abs_theta_rad'], tilt['settling_time_s']
+    if worst >= options.fall_angle:
+        return {'result': 'fell', 'reason': f'fell: max |theta| {math.degrees(worst):.1f} deg reached the fall angle '
+                                            f'{math.degrees(options.fall_angle):.0f} deg'}
+    band = f'{math.degrees(options.settle_band):g} deg'
+    if settled is None:
+        return {'result': 'did_not_settle', 'reason': f'did not settle: |theta| never stayed within {band} '
+                                                      f'(max {math.degrees(worst):.1f} deg)'}
+    return {'result': 'balanced', 'reason': f'balanced: max |theta| {math.degrees(worst):.1f} deg, within {band} '
+                                            f'after {settled:.2f} s'}
 
 
 def _load_series(bag, namespace):

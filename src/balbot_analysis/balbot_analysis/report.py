@@ -15,6 +15,8 @@ def markdown(summary, plots=()):
     lines = [
         f'# Run analysis: `{bag["path"]}`',
         '',
+        f'**{summary["outcome"]["reason"]}**',
+        '',
         f'{bag["storage"]} bag, {bag["message_count"]} messages over {bag["duration_s"]:.2f} s'
         + ('' if bag['closed_cleanly'] else ' (recorder did not close it: read up to its last flush)'),
         '',

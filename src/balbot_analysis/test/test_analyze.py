@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from balbot_analysis.analysis import AnalysisOptions, analyse, inferred_max_torque
+from balbot_analysis.analysis import AnalysisOptions, analyse, inferred_max_torque, outcome
 from balbot_analysis.bag_io import TYPESTORE, BagWriter, qos_profile, read_bag
 from balbot_model import params
 
@@ -268,3 +268,11 @@ def test_diagnostics_are_counted_per_node(tmp_path, run):
     assert streams['/diagnostics [sim_node]']['rate_hz'] == pytest.approx(1.0)
     assert streams['/diagnostics [sim_node]']['dropped'] == 0
     assert streams['/diagnostics [kalman_node]']['dropped'] == 1
+
+
+@pytest.mark.parametrize(('worst_deg', 'settling', 'result'), [
+    (3.0, 1.2, 'balanced'), (45.0, 1.2, 'fell'), (89.9, None, 'fell'), (8.0, None, 'did_not_settle')])
+def test_the_outcome_says_whether_the_run_balanced_fell_or_did_not_settle(worst_deg, settling, result):
+    verdict = outcome({'max_abs_theta_rad': math.radians(worst_deg), 'settling_time_s': settling}, options())
+    assert verdict['result'] == result
+    assert verdict['reason'].startswith(result.replace('_', ' ') + ':')

@@ -12,18 +12,34 @@ answers its states, and the twin applies those answers). Then it is pushed
 once, everything is stopped, and a one-screen summary of the recorded
 rosbag2 (MCAP) is printed through ``balbot_analysis``'s analysis.
 
+With ``--emulated-robot`` the graph is the robot's own, ``robot.launch.yaml
+emulate:=true``: the drivers (imu_node, encoder_node, qik_node) on an
+emulated robot's devices (balbot_sim's emulator_node, its physics driven by
+voltage through the Qik), kalman_node and lqr_node. lqr_node starts disarmed
+there, as on the robot, so the demo arms it while the robot is held. The
+readiness contract's wheels link is then qik_node's: it drove the answers to
+the Qik. ``--emulator-parameter-set`` makes the emulated robot another
+robot than the one the nodes believe.
+
+The last line of the summary says whether the robot balanced; the demo
+exits 1 when it fell or did not settle (``summary.json``'s ``outcome``).
+
     python -m balbot_bringup.twin_demo [--duration 12] [--tilt-deg 3] [--push-force 0.15] [--output DIR]
+                                       [--emulated-robot [--emulator-parameter-set NAME|PATH]]
 """
 
 import argparse
 import math
 import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 STARTUP_TIMEOUT = 60.0  # s for discovery, gyro calibration and the first answered states
 TWIN_LAUNCH = 'twin.launch.yaml'  # in balbot_bringup's share/launch
+ROBOT_LAUNCH = 'robot.launch.yaml'  # with emulate:=true
 
 
 def parse_arguments(argv):
@@ -35,11 +51,18 @@ def parse_arguments(argv):
     parser.add_argument('--push-at', type=float, default=4.0, help='seconds after release (default %(default)s)')
     parser.add_argument('--output', type=Path, help='bag directory (default out/twin_<time>)')
     parser.add_argument('--params-file', type=Path, help='robot YAML (default config/balbot.yaml)')
-    return parser.parse_args(argv)
+    parser.add_argument('--emulated-robot', action='store_true',
+                        help="the robot's graph (drivers, estimator, controller) on an emulated robot")
+    parser.add_argument('--emulator-parameter-set', metavar='NAME|PATH',
+                        help='with --emulated-robot: the parameter set the emulated robot is (default: the nodes\')')
+    arguments = parser.parse_args(argv)
+    if arguments.emulator_parameter_set and not arguments.emulated_robot:
+        parser.error('--emulator-parameter-set needs --emulated-robot')
+    return arguments
 
 
-def launch_arguments(arguments, bag):
-    """twin.launch.yaml's arguments for these options: the file holds the graph, the demo only values."""
+def launch_arguments(arguments, bag, emulator_dir=None):
+    """The launch file's arguments for these options: the file holds the graph, the demo only values."""
     from balbot_bringup.launch_file import yaml_text
 
     values = {
@@ -51,6 +74,10 @@ def launch_arguments(arguments, bag):
     }
     if arguments.params_file:
         values['params_file'] = str(arguments.params_file)
+    if arguments.emulated_robot:
+        values.update(emulate='true', emulator_dir=str(emulator_dir))
+        if arguments.emulator_parameter_set:
+            values['emulator_parameter_set'] = yaml_text(str(arguments.emulator_parameter_set))
     return values
 
 
@@ -65,16 +92,24 @@ def run_twin(arguments):
 
     bag = arguments.output or Path('out') / time.strftime('twin_%Y%m%d_%H%M%S')
     bag.parent.mkdir(parents=True, exist_ok=True)
-    # The twin starts held (the file says so), as a hand holds the robot.
-    launch = Launch(launch_file.load(launch_file.locate(TWIN_LAUNCH), launch_arguments(arguments, bag)))
+    emulator_dir = Path(tempfile.mkdtemp(prefix='balbot_emulator_')) if arguments.emulated_robot else None
+    # The twin, or the emulated robot, starts held (the file says so), as a hand holds the robot.
+    file = ROBOT_LAUNCH if arguments.emulated_robot else TWIN_LAUNCH
+    launch = Launch(launch_file.load(launch_file.locate(file), launch_arguments(arguments, bag, emulator_dir)))
     client = GraphClient('twin_demo_operator')
     try:
-        print(f'[twin] holding the robot at {arguments.tilt_deg} deg until the controller is in the loop',
-              flush=True)
+        what = 'the emulated robot' if arguments.emulated_robot else 'the robot'
+        print(f'[twin] holding {what} at {arguments.tilt_deg} deg until the controller is in the loop', flush=True)
+        if launch.left_out:
+            print(f'[twin] {", ".join(launch.left_out)}: not installed (no pip wheel), running without them',
+                  flush=True)
         nodes = launch.start()
+        if arguments.emulated_robot:  # lqr_node starts disarmed on the robot's graph: armed while it is held
+            client.set_bool(interface.SERVICE_ENABLE, True, timeout=STARTUP_TIMEOUT)
         # Released only once the recorder records every topic: balbot_node.readiness, link 4.
         recorded = [client.resolve(topic) for topic in BALBOT_TOPICS]
-        monitor = ReadinessMonitor(client, readiness=LoopReadiness(recorded=recorded))
+        wheels = interface.HARDWARE_DRIVE if arguments.emulated_robot else interface.HARDWARE_SIM
+        monitor = ReadinessMonitor(client, readiness=LoopReadiness(wheels=wheels, recorded=recorded))
         monitor.wait(STARTUP_TIMEOUT, nodes)
         monitor.close()
         # Armed already (autostart); enabling again restarts lqr_node's latency figures, so that the
@@ -87,6 +122,8 @@ def run_twin(arguments):
     finally:
         client.close()
         launch.stop()  # the last started first: the recorder, started first, stops last
+        if emulator_dir is not None:
+            shutil.rmtree(emulator_dir, ignore_errors=True)
     return bag
 
 
@@ -102,6 +139,10 @@ def main(argv=None):
     summary, text, output = analyze.run(analyze.parse_arguments([str(bag)]))
     print(text)
     print(f'bag: {bag}\nplots and summary: {output}')
+    verdict = summary['outcome']
+    print(f'[twin] {verdict["reason"]}', flush=True)
+    if verdict['result'] != 'balanced':
+        sys.exit(1)
     return summary
 
 

@@ -71,3 +71,12 @@
     pwm_mode: 1             # 8-bit, 15.7 kHz
     serial_timeout: 0.262   # s: the Qik stops the motors if this host goes quiet
     cmd_timeout: 0.05       # s: stale wheel_torque brakes
+
+# The emulated robot (balbot_sim emulator_node, robot.launch.yaml emulate:=true)
+# stands in for the robot itself, so it gets the loop's priority too. Its
+# wiring defaults are the robot described above: left wheel on M0, both
+# motors and encoders turning forward with positive speeds and counts, the
+# IMU's x forward and z up.
+/**/emulator_node:
+  ros__parameters:
+    realtime_priority: 50
