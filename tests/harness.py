@@ -7,13 +7,16 @@ collects what it subscribes to. Waits are :func:`~balbot_node.client.wait_until`
 on a condition; a timeout names what was missing.
 """
 
+import math
 import threading
 import time
 from pathlib import Path
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import Imu, JointState
 
+from balbot_model import interface
 from balbot_node.client import GraphClient, wait_until
 from balbot_node.processes import NodeProcess  # noqa: F401  (re-exported for tests)
 from balbot_node.qos import DIAGNOSTICS as DIAGNOSTICS_QOS
@@ -192,11 +195,15 @@ def watch_loop(probe, estimate=True):
     probe.subscribe('diagnostics', DiagnosticArray, qos=DIAGNOSTICS_QOS)
 
 
-def wait_for_loop(probe, processes, state_topic='state', timeout=60.0):
-    """Until the controller is in the loop, by the one readiness contract (balbot_node.readiness)."""
+def wait_for_loop(probe, processes, state_topic='state', timeout=60.0, wheels=interface.HARDWARE_SIM):
+    """Until the controller is in the loop, by the one readiness contract (balbot_node.readiness).
+
+    :param wheels: the hardware id of the node that applies the torques: sim_node's, or qik_node's
+        (``interface.HARDWARE_DRIVE``) on the robot's graph.
+    """
     from balbot_node.readiness import LoopReadiness, ReadinessMonitor
 
-    monitor = ReadinessMonitor(probe, state_topic, LoopReadiness(estimator=state_topic == 'state'))
+    monitor = ReadinessMonitor(probe, state_topic, LoopReadiness(estimator=state_topic == 'state', wheels=wheels))
     try:
         monitor.wait(timeout, processes)
     finally:
@@ -214,3 +221,25 @@ def run_twin_for(probe, seconds):
     start = twin_time(probe)
     wait_until(lambda: twin_time(probe) >= start + seconds, 10.0 * seconds + 20.0, f'{seconds} s more of sim/state')
     return start
+
+
+def release_push_and_wait(probe, balance_time=10.0, push_after=3.0):
+    """Release the held twin, push it once, let it balance; returns the release stamp."""
+    assert probe.trigger('sim/release').success
+    released = twin_time(probe)
+    run_twin_for(probe, push_after)
+    assert probe.trigger('sim/push').success
+    run_twin_for(probe, balance_time - push_after)
+    return released
+
+
+def truth_after(probe, since):
+    """(stamp, θ) rows of the ground truth from ``since`` on."""
+    rows = [(stamp(m), m.position[1]) for _, m in probe.received('sim/state') if stamp(m) >= since]
+    return np.array(rows)
+
+
+def assert_balanced(truth, balance_time):
+    assert truth[-1, 0] - truth[0, 0] > balance_time - 1.0, 'the twin stopped publishing'
+    assert np.abs(truth[:, 1]).max() < math.radians(45.0), 'the twin fell'
+    assert abs(truth[-1, 1]) < math.radians(1.0), f'ended at {math.degrees(truth[-1, 1]):.2f} deg'

@@ -10,7 +10,19 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 
 from balbot_model import interface
-from harness import latest_status, run_twin_for, stamp, twin_time, values, wait_for_loop, wait_until, watch_loop
+from harness import (
+    assert_balanced,
+    latest_status,
+    release_push_and_wait,
+    run_twin_for,
+    stamp,
+    truth_after,
+    twin_time,
+    values,
+    wait_for_loop,
+    wait_until,
+    watch_loop,
+)
 
 PERIOD = 0.005  # control period of mr_struggles_v1_1 [s]
 START_TILT = math.radians(5.0)
@@ -22,32 +34,11 @@ def twin_params(**extra):
             'push_height': 0.1, **extra}
 
 
-def release_push_and_wait(probe, balance_time=10.0, push_after=3.0):
-    """Release the held twin, push it once, let it balance; returns the release stamp."""
-    assert probe.trigger('sim/release').success
-    released = twin_time(probe)
-    run_twin_for(probe, push_after)
-    assert probe.trigger('sim/push').success
-    run_twin_for(probe, balance_time - push_after)
-    return released
-
-
-def truth_after(probe, since):
-    rows = [(stamp(m), m.position[1]) for _, m in probe.received('sim/state') if stamp(m) >= since]
-    return np.array(rows)
-
-
 def rmsd_against_truth(samples, truth):
     times, values = np.array([s[0] for s in samples]), np.array([s[1] for s in samples])
     inside = (times >= truth[0, 0]) & (times <= truth[-1, 0])
     reference = np.interp(times[inside], truth[:, 0], truth[:, 1])
     return float(np.sqrt(np.mean((values[inside] - reference) ** 2)))
-
-
-def assert_balanced(truth, balance_time):
-    assert truth[-1, 0] - truth[0, 0] > balance_time - 1.0, 'the twin stopped publishing'
-    assert np.abs(truth[:, 1]).max() < math.radians(45.0), 'the twin fell'
-    assert abs(truth[-1, 1]) < math.radians(1.0), f'ended at {math.degrees(truth[-1, 1]):.2f} deg'
 
 
 def test_twin_balances_from_5_degrees_and_a_push(nodes, probe):
