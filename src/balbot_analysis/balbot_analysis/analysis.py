@@ -124,7 +124,9 @@ def analyse(bag, options, required=()):
         'tilt': tilt,
         'saturation': _saturation(series, t0_ns, start_ns, options, curves),
         'estimator': _estimator(series, t0_ns, curves),
-        'latency': {**_latency(series, start_ns), **_controller_latency(bag, options.namespace)},
+        'latency': {**_latency(series, start_ns),
+                    **_node_latency(bag, options.namespace, interface.HARDWARE_CONTROLLER, 'controller'),
+                    **_node_latency(bag, options.namespace, interface.HARDWARE_DRIVE, 'drive')},
         'streams': _streams(bag),
     }
     return Analysis(summary, curves)
@@ -286,19 +288,20 @@ def _latency(series, start_ns):
     }
 
 
-def _controller_latency(bag, namespace):
-    """lqr_node's own sensor-to-torque figures, from its last diagnostics that carry them."""
+def _node_latency(bag, namespace, hardware_id, prefix):
+    """A loop node's own sensor-to-output figures (lqr_node's to its torque, qik_node's to its serial write),
+    from its last diagnostics that carry them, as ``<prefix>_p50_s`` ..."""
     topic = bag.topic(interface.TOPIC_DIAGNOSTICS, namespace)
-    keys = {'controller_p50_s': interface.KEY_LATENCY_P50, 'controller_p99_s': interface.KEY_LATENCY_P99,
-            'controller_max_s': interface.KEY_LATENCY_MAX, 'controller_samples': interface.KEY_LATENCY_SAMPLES}
+    keys = {f'{prefix}_p50_s': interface.KEY_LATENCY_P50, f'{prefix}_p99_s': interface.KEY_LATENCY_P99,
+            f'{prefix}_max_s': interface.KEY_LATENCY_MAX, f'{prefix}_samples': interface.KEY_LATENCY_SAMPLES}
     if topic is None or topic.msgtype != DIAGNOSTICS:
         return {}
     for message in reversed(topic.messages):
         for status in message.status:
             values = {v.key: v.value for v in status.values}
-            if status.hardware_id == interface.HARDWARE_CONTROLLER and interface.KEY_LATENCY_P99 in values:
+            if status.hardware_id == hardware_id and interface.KEY_LATENCY_P99 in values:
                 try:
-                    return {name: (int if name == 'controller_samples' else float)(values[key])
+                    return {name: (int if name.endswith('_samples') else float)(values[key])
                             for name, key in keys.items()}
                 except (KeyError, ValueError):
                     return {}

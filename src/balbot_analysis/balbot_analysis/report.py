@@ -51,11 +51,13 @@ def markdown(summary, plots=()):
             f'| sensor-to-torque latency via the recorder p50 / p99 / max | {_ms(lat["sensor_to_torque_p50_s"])} / '
             f'{_ms(lat["sensor_to_torque_p99_s"])} / {_ms(lat["sensor_to_torque_max_s"])} ({lat["samples"]}) |'
         )
-    if 'controller_p99_s' in lat:
-        lines.append(
-            f'| loop latency (lqr_node: sensor stamp → torque) p50 / p99 / max | {_ms(lat["controller_p50_s"])} / '
-            f'{_ms(lat["controller_p99_s"])} / {_ms(lat["controller_max_s"])} ({lat["controller_samples"]}) |'
-        )
+    for prefix, what in (('controller', 'lqr_node: sensor stamp → torque'),
+                         ('drive', 'qik_node: sensor stamp → serial write')):
+        if f'{prefix}_p99_s' in lat:
+            lines.append(
+                f'| loop latency ({what}) p50 / p99 / max | {_ms(lat[f"{prefix}_p50_s"])} / '
+                f'{_ms(lat[f"{prefix}_p99_s"])} / {_ms(lat[f"{prefix}_max_s"])} ({lat[f"{prefix}_samples"]}) |'
+            )
     lines += [
         '',
         '| topic | type | clock | count | rate | max gap | dropped | dup. | out of order |',

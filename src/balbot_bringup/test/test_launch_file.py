@@ -499,7 +499,8 @@ def test_a_launch_leaves_out_only_the_packages_the_pip_path_cannot_install(prefi
 def test_the_robot_file_with_emulate_starts_the_emulator_and_points_the_drivers_at_it(prefix, tmp_path):
     description = load(ROBOT, {'emulate': 'true', 'emulator_dir': '/tmp/em'}, share=fake_share)
     nodes = {node.label: node for node in description.nodes}
-    assert list(nodes) == ['emulator_node', 'imu_node', 'encoder_node', 'qik_node', 'kalman_node', 'lqr_node',
+    # The emulator last of the loop: the runner stops it first, so the robot is caught before the controller goes.
+    assert list(nodes) == ['imu_node', 'encoder_node', 'qik_node', 'kalman_node', 'lqr_node', 'emulator_node',
                            'joint_state_publisher', 'robot_state_publisher']
     emulator = dict(nodes['emulator_node'].parameters)
     assert {key: emulator[key] for key in ('qik_port', 'encoder_port', 'i2c_socket')} == {

@@ -44,7 +44,6 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 
 from balbot_controller.balance_controller import DEFAULT_FALL_ANGLE, BalanceController
-from balbot_controller.latency import LatencyHistogram
 from balbot_controller.lqr_design import WeightError, design_lqr
 from balbot_controller.watchdog import GapBridge
 from balbot_model import interface, params
@@ -52,6 +51,7 @@ from balbot_model.actuator import stall_limited_torque
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.health import ERROR, Health
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS, joint_values
+from balbot_model.latency import LatencyHistogram
 from balbot_model.linearization import linearize
 from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
@@ -239,11 +239,7 @@ class LqrNode(Node):
         self.health.record('bridged_outputs', self.bridged_outputs)
         self.health.record(interface.KEY_PUBLISH_STALLS, self.publish_stalls)
         self.health.record(interface.KEY_LONGEST_PUBLISH, self.longest_publish)
-        if self.latency.samples:
-            self.health.record(interface.KEY_LATENCY_P50, self.latency.percentile(0.5))
-            self.health.record(interface.KEY_LATENCY_P99, self.latency.percentile(0.99))
-            self.health.record(interface.KEY_LATENCY_MAX, self.latency.maximum)
-            self.health.record(interface.KEY_LATENCY_SAMPLES, self.latency.samples)
+        self.latency.record(self.health)
 
 
 def release(node):

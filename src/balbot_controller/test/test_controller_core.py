@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from balbot_controller.balance_controller import BalanceController
-from balbot_controller.latency import LatencyHistogram
 from balbot_controller.watchdog import GapBridge
+from balbot_model.latency import LatencyHistogram
 
 FALL_ANGLE = math.radians(45.0)
 GAIN = np.array([-1.0, -57.4808, 0.1385, -7.7517])  # Table 3 row 1 in python-control's sign

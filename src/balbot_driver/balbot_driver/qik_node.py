@@ -25,7 +25,10 @@ commands answering one of the last ``state`` messages (their stamp, as
 lqr_node's torques carry it) are used (:mod:`balbot_model.command_source`).
 Commands answering one of those states that reached the Qik are counted
 (``commands_answering_samples``, the readiness contract's proof that the
-controller's torques reach the motors). The error byte is polled every ``error_poll_period`` and decoded into
+controller's torques reach the motors), and the time from their stamp (the
+IMU sample's) to the end of their serial write is in diagnostics as
+``latency_p50``, ``latency_p99``, ``latency_max`` (since start): the
+sensor-to-wire latency of the whole chain. The error byte is polled every ``error_poll_period`` and decoded into
 diagnostics. A lost port is reported, the motors are treated as stopped,
 and it is reopened with backoff. On shutdown both motors coast.
 """
@@ -53,6 +56,7 @@ from balbot_driver.wheel_drive import WheelDrive
 from balbot_model import interface
 from balbot_model.health import WARN, Health
 from balbot_model.interface import WHEEL_JOINTS, joint_values
+from balbot_model.latency import LatencyHistogram
 from balbot_node.cdr_input import create_cdr_subscription
 from balbot_node.command_sources import CommandSourceWatch
 from balbot_node.diagnostics import DiagnosticsPublisher
@@ -153,6 +157,7 @@ class QikNode(Node):
         self.eeprom_writes = 0
         self.stale_stops = 0
         self.answered_commands = 0  # commands answering a state that reached the Qik
+        self.latency = LatencyHistogram()  # their stamp to the end of the serial write [s]
         self.motors_driven = False
         # Bytes decoded by rosbags (balbot_node.cdr_input), so that bytes which are no message are counted.
         # Not a reason to brake: a serialized publisher is not the controller, so it can't stop the wheels.
@@ -164,7 +169,7 @@ class QikNode(Node):
                                     lambda error, reason=reason: self.health.reject(reason))
         self.health.record('port', port)
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: Qik 2s9v1',
-                                                interface.HARDWARE_DRIVE)
+                                                interface.HARDWARE_DRIVE, lambda: self.latency.record(self.health))
         self.next_brake = 0.0
         # Staleness is checked every cmd_timeout / 10 (at most 5 ms), so a brake is at most 10 % late.
         self.timer = self.create_timer(min(cmd_timeout / 10.0, 0.005), self.service)
@@ -281,6 +286,7 @@ class QikNode(Node):
         self.torque.received(now)
         speeds = self.motor_speeds(efforts, now)
         if self._send_safely(lambda: self.drive(speeds), now) and answers_a_state:
+            self.latency.add((self.get_clock().now().nanoseconds - stamp) * 1e-9)
             self.answered_commands += 1
             self.health.record(interface.KEY_ANSWERED_COMMANDS, self.answered_commands)
 

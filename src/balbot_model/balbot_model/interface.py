@@ -71,7 +71,8 @@ KEY_HELD = 'held'  # twin: held by the "hand" until sim/release
 # samples; qik_node: with one of the estimator's states, and sent to the Qik)
 KEY_ANSWERED_COMMANDS = 'commands_answering_samples'
 KEY_REALTIME = 'realtime'  # loop nodes: the scheduling they got
-KEY_LATENCY_P50 = 'latency_p50'  # controller: sensor stamp → torque since start [s]
+# controller: sensor stamp → torque since start or enable; qik_node: → its serial write, since start [s]
+KEY_LATENCY_P50 = 'latency_p50'
 KEY_LATENCY_P99 = 'latency_p99'
 KEY_LATENCY_MAX = 'latency_max'
 KEY_LATENCY_SAMPLES = 'latency_samples'

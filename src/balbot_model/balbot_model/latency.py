@@ -1,9 +1,11 @@
-"""Sensor-to-torque latency as the controller sees it, in constant time per sample.
+"""Sensor-to-output latency as a loop node sees it, in constant time per sample.
 
 lqr_node stamps each torque with the stamp of the state it answers, and the
 state carries the stamp of the IMU sample it came from, so ``now − stamp``
 in the state callback is the loop's latency from sensor to torque (driver or
 twin, estimator, two DDS hops, controller), without any recorder's hop.
+qik_node measures the same stamp to the end of its serial write of the
+command that answers it: the whole chain up to the Qik's wire.
 
 A fixed-bin histogram (10 µs bins up to 100 ms, one overflow bin) keeps
 every sample since start at one list increment each; percentiles are read
@@ -11,6 +13,8 @@ from it at the diagnostics rate, to within one bin.
 """
 
 import math
+
+from balbot_model import interface
 
 __all__ = ['LatencyHistogram']
 
@@ -51,3 +55,11 @@ class LatencyHistogram:
             if seen >= wanted and count:
                 return self.maximum if index == self.bins else min((index + 1) * self.resolution, self.maximum)
         return self.maximum
+
+    def record(self, health):
+        """Report p50, p99, max and the count in ``health`` under the contract's ``KEY_LATENCY_*`` keys."""
+        if self.samples:
+            health.record(interface.KEY_LATENCY_P50, self.percentile(0.5))
+            health.record(interface.KEY_LATENCY_P99, self.percentile(0.99))
+            health.record(interface.KEY_LATENCY_MAX, self.maximum)
+            health.record(interface.KEY_LATENCY_SAMPLES, self.samples)
