@@ -23,7 +23,6 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -119,15 +118,17 @@ def main(argv=None):
     parser.add_argument('--runs', type=int, default=3)
     parser.add_argument('--emulator-parameter-set', help="the emulated robot's own parameter set")
     parser.add_argument('--out', type=Path, default=Path(__file__).parent / 'results' / 'emulated_robot.json')
+    parser.add_argument('--bags', type=Path, default=Path('out') / time.strftime('bench_emulated_robot_%Y%m%d_%H%M%S'),
+                        help='where the runs\' bags and analyses stay (default out/bench_emulated_robot_<time>)')
     arguments = parser.parse_args(argv)
     runs = {'twin': [], 'emulated_robot': []}
-    with tempfile.TemporaryDirectory() as folder:
-        for index in range(arguments.runs):
-            for mode in runs:
-                output = Path(folder) / f'{mode}_{index}'
-                result = one_run(mode == 'emulated_robot', output, arguments.emulator_parameter_set)
-                runs[mode].append(result)
-                print(f'{mode} {index + 1}: {result.get("outcome", result)}', file=sys.stderr, flush=True)
+    arguments.bags.mkdir(parents=True, exist_ok=True)
+    for index in range(arguments.runs):
+        for mode in runs:
+            output = arguments.bags / f'{mode}_{index}'
+            result = one_run(mode == 'emulated_robot', output, arguments.emulator_parameter_set)
+            runs[mode].append({'bag': str(output), **result})
+            print(f'{mode} {index + 1}: {result.get("outcome", result)}', file=sys.stderr, flush=True)
     table = {mode: medians(results) for mode, results in runs.items()}
     ratio = {name: round(table['emulated_robot'][name] / table['twin'][name], 2)
              for name in METRICS if table['emulated_robot'][name] and table['twin'][name]}

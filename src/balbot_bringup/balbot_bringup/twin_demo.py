@@ -16,9 +16,10 @@ With ``--emulated-robot`` the graph is the robot's own, ``robot.launch.yaml
 emulate:=true``: the drivers (imu_node, encoder_node, qik_node) on an
 emulated robot's devices (balbot_sim's emulator_node, its physics driven by
 voltage through the Qik), kalman_node and lqr_node. lqr_node starts disarmed
-there, as on the robot, so the demo arms it while the robot is held. The
-readiness contract's wheels link is then qik_node's: it drove the answers to
-the Qik. ``--emulator-parameter-set`` makes the emulated robot another
+there, as on the robot; the demo arms it as one arms the robot: held upright,
+once the rest of the loop is ready (the readiness contract without its armed
+link; the wheels link is qik_node's: it drove the zero answers to the Qik),
+and lets go. ``--emulator-parameter-set`` makes the emulated robot another
 robot than the one the nodes believe.
 
 The last line of the summary says whether the robot balanced; the demo
@@ -104,16 +105,17 @@ def run_twin(arguments):
             print(f'[twin] {", ".join(launch.left_out)}: not installed (no pip wheel), running without them',
                   flush=True)
         nodes = launch.start()
-        if arguments.emulated_robot:  # lqr_node starts disarmed on the robot's graph: armed while it is held
-            client.set_bool(interface.SERVICE_ENABLE, True, timeout=STARTUP_TIMEOUT)
-        # Released only once the recorder records every topic: balbot_node.readiness, link 4.
+        # Released only once the recorder records every topic: balbot_node.readiness, link 4. On the robot's
+        # graph lqr_node starts disarmed, and is armed below, as one arms the robot once the rest is ready.
         recorded = [client.resolve(topic) for topic in BALBOT_TOPICS]
-        wheels = interface.HARDWARE_DRIVE if arguments.emulated_robot else interface.HARDWARE_SIM
-        monitor = ReadinessMonitor(client, readiness=LoopReadiness(wheels=wheels, recorded=recorded))
+        readiness = LoopReadiness(wheels=interface.HARDWARE_DRIVE, recorded=recorded, armed=False) \
+            if arguments.emulated_robot else LoopReadiness(recorded=recorded)
+        monitor = ReadinessMonitor(client, readiness=readiness)
         monitor.wait(STARTUP_TIMEOUT, nodes)
         monitor.close()
-        # Armed already (autostart); enabling again restarts lqr_node's latency figures, so that the
-        # summary describes the free run, not the start-up seconds while the twin was held.
+        # The twin's lqr_node is armed already (autostart); enabling again restarts its latency figures (and,
+        # on the robot's graph, qik_node's restart at the first torque after the disarmed zeros), so that the
+        # summary describes the free run, not the start-up seconds while the robot was held.
         client.set_bool(interface.SERVICE_ENABLE, True)
         print(f'[twin] {client.trigger(interface.SERVICE_SIM_RELEASE).message}', flush=True)
         time.sleep(arguments.push_at)  # the twin runs on its own: nothing to wait for but the clock

@@ -27,10 +27,13 @@ Commands answering one of those states that reached the Qik are counted
 (``commands_answering_samples``, the readiness contract's proof that the
 controller's torques reach the motors), and the time from their stamp (the
 IMU sample's) to the end of their serial write is in diagnostics as
-``latency_p50``, ``latency_p99``, ``latency_max`` (since start): the
-sensor-to-wire latency of the whole chain. The error byte is polled every ``error_poll_period`` and decoded into
-diagnostics. A lost port is reported, the motors are treated as stopped,
-and it is reopened with backoff. On shutdown both motors coast.
+``latency_p50``, ``latency_p99``, ``latency_max``: the sensor-to-wire
+latency of the whole chain, since the motors were last driven after at least
+``RESTART_AFTER_REST`` at rest (as when lqr_node is armed after its zeros),
+so that the figures describe the run, not the start-up. The error byte is
+polled every ``error_poll_period`` and decoded into diagnostics. A lost port
+is reported, the motors are treated as stopped, and it is reopened with
+backoff. On shutdown both motors coast.
 """
 
 import math
@@ -67,6 +70,7 @@ QIK_SUPPLY_RANGE = (4.5, 13.5)  # V, the Qik 2s9v1's motor supply range
 ERROR_HOLD = 5.0  # s a reported Qik error keeps the diagnostics at WARN
 BRAKE_REPEAT = 0.05  # s between repeated brake commands while stale: keeps the Qik's watchdog fed
 REMEMBERED_STATES = 100  # state stamps a command may answer (0.5 s at 200 Hz)
+RESTART_AFTER_REST = 1.0  # s of motors at rest after which driving them restarts the latency figures
 
 
 class RejectedTorqueError(ValueError):
@@ -158,6 +162,7 @@ class QikNode(Node):
         self.stale_stops = 0
         self.answered_commands = 0  # commands answering a state that reached the Qik
         self.latency = LatencyHistogram()  # their stamp to the end of the serial write [s]
+        self.resting_since = monotonic()  # when the motors were last set to rest (speed 0 or braked), None if driven
         self.motors_driven = False
         # Bytes decoded by rosbags (balbot_node.cdr_input), so that bytes which are no message are counted.
         # Not a reason to brake: a serialized publisher is not the controller, so it can't stop the wheels.
@@ -267,6 +272,7 @@ class QikNode(Node):
         self.link.lost(error, now)
         self.qik = None
         self.motors_driven = False
+        self._note_rest(now)
         self.torque.forget()
         self._report_fault(f'{self.link.last_error}; motors treated as stopped, reconnecting')
 
@@ -285,7 +291,7 @@ class QikNode(Node):
             return
         self.torque.received(now)
         speeds = self.motor_speeds(efforts, now)
-        if self._send_safely(lambda: self.drive(speeds), now) and answers_a_state:
+        if self._send_safely(lambda: self.drive(speeds, now), now) and answers_a_state:
             self.latency.add((self.get_clock().now().nanoseconds - stamp) * 1e-9)
             self.answered_commands += 1
             self.health.record(interface.KEY_ANSWERED_COMMANDS, self.answered_commands)
@@ -338,10 +344,11 @@ class QikNode(Node):
             speeds[self.motor_index[wheel]] = qp.speed_from_duty(self.signs[wheel] * duty, self.pwm_mode)
         return tuple(speeds)
 
-    def drive(self, speeds):
+    def drive(self, speeds, now):
         self.qik.set_speeds(speeds)
         self.motors_driven = any(speeds)
         self.health.record('motor_speeds_m0_m1', f'{speeds[0]} {speeds[1]}')
+        self._note_rest(now)
 
     def brake(self, now):
         self.next_brake = now + BRAKE_REPEAT
@@ -351,6 +358,16 @@ class QikNode(Node):
         self.qik.set_speeds((0, 0))
         self.motors_driven = False
         self.health.record('motor_speeds_m0_m1', '0 0')
+        self._note_rest(now)
+
+    def _note_rest(self, now):
+        """Follow rest and driving; driving after RESTART_AFTER_REST at rest restarts the latency figures."""
+        if not self.motors_driven:
+            self.resting_since = now if self.resting_since is None else self.resting_since
+        elif self.resting_since is not None:
+            if now - self.resting_since >= RESTART_AFTER_REST:
+                self.latency = LatencyHistogram()
+            self.resting_since = None
 
     def _send_safely(self, send, now):
         """``send()`` to a connected Qik; True if it went out."""

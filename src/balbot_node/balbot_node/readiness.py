@@ -8,7 +8,8 @@ of these hold:
 
 1. **estimator**: kalman_node is past its gyro calibration (diagnostics
    ``calibrating`` false) and publishes ``state``;
-2. **controller**: lqr_node is armed and has answered ``answers`` states with
+2. **controller**: lqr_node is armed (unless the caller arms it last, as one
+   arms the robot: ``armed=False``) and has answered ``answers`` states with
    torques that carry those states' stamps (degraded-mode outputs carry the
    controller's own clock and never count);
 3. **wheels** (when the graph has a node that applies the torques and
@@ -59,11 +60,12 @@ class LoopReadiness:
     :param wheels: the hardware id of the node that must have applied the answers
         (``interface.HARDWARE_SIM`` for sim_node, ``HARDWARE_DRIVE`` for qik_node), None for no such link.
     :param recorded: fully qualified topics (``/state``, ...) the recorder must record first; () for none.
+    :param armed: require the controller armed; False for a caller that arms it once the rest is ready.
     """
 
-    def __init__(self, answers=50, estimator=True, wheels=interface.HARDWARE_SIM, recorded=()):
+    def __init__(self, answers=50, estimator=True, wheels=interface.HARDWARE_SIM, recorded=(), armed=True):
         self.needed = answers
-        self.estimator, self.wheels = estimator, wheels
+        self.estimator, self.wheels, self.armed = estimator, wheels, armed
         self.recorded = tuple(recorded)
         self.states = 0
         self.answered = 0
@@ -113,7 +115,7 @@ class LoopReadiness:
                 return f'no diagnostics from {controller} yet'
             if _flag(controller_values, interface.KEY_FALLEN):
                 return f'{controller} has latched a fall: call enable'
-            if not _flag(controller_values, interface.KEY_ARMED):
+            if self.armed and not _flag(controller_values, interface.KEY_ARMED):
                 return f'{controller} is disarmed: call enable'
             if self.wheels is not None:
                 wheels, wheel_values = self._node(self.wheels, WHEEL_NODES.get(self.wheels, self.wheels))

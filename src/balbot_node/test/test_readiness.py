@@ -55,3 +55,23 @@ def test_the_recorder_counts_only_after_the_loop_itself_is_closed():
     readiness = LoopReadiness(answers=3, recorded=RECORDED)
     recorder_status(readiness, RECORDED)
     assert 'no diagnostics from kalman_node' in readiness.missing()
+
+
+def disarmed(readiness):
+    readiness.on_status(interface.HARDWARE_CONTROLLER, 'lqr_node: controller',
+                        [(interface.KEY_ARMED, 'False'), (interface.KEY_FALLEN, 'False')])
+    return readiness
+
+
+def test_a_disarmed_controller_is_missing_unless_the_caller_arms_it_last():
+    assert disarmed(closed_loop(LoopReadiness(answers=3))).missing() == 'lqr_node is disarmed: call enable'
+    assert disarmed(closed_loop(LoopReadiness(answers=3, armed=False))).missing() is None
+
+
+def test_on_the_robots_graph_the_wheels_link_is_qik_nodes_count():
+    readiness = closed_loop(LoopReadiness(answers=3, wheels=interface.HARDWARE_DRIVE))
+    assert readiness.missing() == ('qik_node applied 0 commands answering the loop\'s samples (needs 3): '
+                                   'wheel_torque from lqr_node is not reaching it')
+    readiness.on_status(interface.HARDWARE_DRIVE, 'qik_node: Qik 2s9v1', [(interface.KEY_ANSWERED_COMMANDS, '3')])
+    assert readiness.missing() is None
+    assert closed_loop(LoopReadiness(answers=3, wheels=None), answers=3).missing() is None
