@@ -86,9 +86,11 @@ def test_masses_inertias_and_com_height_are_the_parameter_sets(robots, name):
 
 
 def test_the_shipped_sets_give_different_bodies(robots):
-    # Two sets must not collapse to one URDF (the geometry really is read from the set).
-    masses = {name: urdf.link_map['body_link'].inertial.mass for name, (_, urdf) in robots.items()}
-    assert len(set(masses.values())) == len(SETS), masses
+    # Two sets must not collapse to one URDF (the geometry really is read from the set): each differs in its
+    # mass or in its centre of mass.
+    bodies = {name: (urdf.link_map['body_link'].inertial.mass, tuple(urdf.link_map['body_link'].inertial.origin.xyz))
+              for name, (_, urdf) in robots.items()}
+    assert len(set(bodies.values())) == len(SETS), bodies
 
 
 @pytest.mark.parametrize('name', SETS)

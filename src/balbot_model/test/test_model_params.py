@@ -10,7 +10,7 @@ from balbot_model.com import com_height, com_inertia, paper_inertia
 
 
 def test_shipped_sets_load():
-    assert params.available_sets() == ['mr_struggles_v1_1', 'paper_a1', 'simulink_a2']
+    assert params.available_sets() == ['mr_struggles_v1_1', 'mr_struggles_v1_1_perturbed', 'paper_a1', 'simulink_a2']
     for name in params.available_sets():
         assert params.load(name).name == name
 
@@ -96,3 +96,10 @@ def test_not_yaml_is_rejected(tmp_path):
     path.write_text('body: [unclosed')
     with pytest.raises(params.ParameterError, match='not valid YAML'):
         params.load(path)
+
+
+def test_the_perturbed_set_is_the_robot_with_its_com_and_resistance_off():
+    built, perturbed = params.load('mr_struggles_v1_1'), params.load('mr_struggles_v1_1_perturbed')
+    assert perturbed.body.com_height == pytest.approx(1.2 * built.body.com_height)
+    assert perturbed.motor.terminal_resistance == pytest.approx(1.3 * built.motor.terminal_resistance)
+    assert perturbed.body.body_inertia == built.body.body_inertia and perturbed.body.mass == built.body.mass
