@@ -3,7 +3,7 @@
     ./balbot run python bench/bench_loop.py [--rates 200 500 1000] [--duration 20] [--rounds 2]
                                             [--graphs relays relays_events balbot main_job
                                                       relays_twin_shape]
-                                            [--realtime {on,off,twin-off}] [--bare-floor]
+                                            [--realtime {on,off,twin-off}] [--floor-wakeup-limit]
                                             [--held] [--dump DIR]
                                             [--out bench/results/loop.json]
 
@@ -91,19 +91,18 @@ each twin round records:
   ``realtime_priority:=0`` (``-p <node>:realtime_priority:=0``: no
   SCHED_FIFO, no mlockall, no CPU wake-up limit), so the same benchmark
   measures the loop both ways; ``on`` (the default) leaves
-  ``config/balbot.yaml``'s priorities, with which each loop node also holds
-  the kernel's CPU wake-up limit of 0 while it runs (``max_wakeup_latency``,
-  README "Real-time scheduling"); ``twin-off`` starts only sim_node at
+  ``config/balbot.yaml``'s priorities; ``twin-off`` starts only sim_node at
   normal priority, kalman_node and lqr_node under SCHED_FIFO as on the
   robot (where the drivers' own work is small and the twin's physics and
   three publishes are not there). The probe, the relays and the recorder
-  always run at normal priority. The limit holds for every process while
-  it is held, so in the twin rounds the probe and the recorder wake as
-  fast as the loop; in a floor's round no loop node runs, so the bench
-  holds the same limit itself (``hold_wakeup_latency``; not with
-  ``--realtime off``, where no node holds one): the ratio is then the
-  loop's own cost against relays that wake as fast, not the idle states'
-  wake-up. ``--bare-floor`` runs the relays without it, as before.
+  always run at normal priority. A robot file that gives the loop nodes a
+  CPU wake-up limit (``max_wakeup_latency`` ≥ 0, README "Real-time
+  scheduling"; not the default since 2026-12-19) makes every process wake
+  as fast while it is held, the probe and the recorder too; run such a file
+  with ``--floor-wakeup-limit``, and the bench holds the same limit itself
+  in a floor's round, where no loop node runs (``hold_wakeup_latency``; not
+  with ``--realtime off``): the ratio is then the loop's own cost against
+  relays that wake as fast, not the idle states' wake-up.
 
 Per-node CPU: each process's user + system CPU seconds over the window
 divided by the samples sent in it (first-topic publication sequence
@@ -409,8 +408,8 @@ def can_hold_wakeup_limit():
 def run_graph(graph, rate, duration, held=False, realtime='on', floor_wakeup_limit=False):
     """Start a graph, wait until it runs, record ``duration`` s; returns the round's records."""
     spec = GRAPHS[graph]
-    # The loop nodes hold a CPU wake-up limit of 0 while they run (README "Real-time scheduling");
-    # with floor_wakeup_limit the bench holds the same for a floor's round.
+    # With floor_wakeup_limit (loop nodes configured to hold a CPU wake-up limit of 0, README "Real-time
+    # scheduling") the bench holds the same for a floor's round.
     wakeup_limit = hold_wakeup_latency(0.0) if floor_wakeup_limit and not spec['twin'] else None
     watch = {topic: message_type(kind) for topic, kind in spec.get('watch', {}).items()}
     probe = LoopProbe(spec['first'], message_type('Imu'), spec['last'],
@@ -726,16 +725,16 @@ def main(argv=None):
     parser.add_argument('--realtime', choices=REALTIME_MODES, default='on',
                         help='off starts sim_node, kalman_node and lqr_node with realtime_priority 0, twin-off '
                              'sim_node alone (default on: config/balbot.yaml\'s SCHED_FIFO priorities)')
-    parser.add_argument('--bare-floor', action='store_true',
-                        help='run the relays without the CPU wake-up limit the loop nodes hold (by default the '
-                             'bench holds it during their rounds, unless --realtime off)')
+    parser.add_argument('--floor-wakeup-limit', action='store_true',
+                        help='hold a CPU wake-up limit of 0 during the relays\' rounds, as the loop nodes do when '
+                             'the robot file gives them max_wakeup_latency 0 (not with --realtime off)')
     args = parser.parse_args(argv)
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ['PYTHONPATH'] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get('PYTHONPATH')]))
 
     # The floor wakes as fast as the loop does: a limit held by loop nodes holds for every process.
-    floor_wakeup_limit = args.realtime != 'off' and not args.bare_floor and can_hold_wakeup_limit()
+    floor_wakeup_limit = args.floor_wakeup_limit and args.realtime != 'off' and can_hold_wakeup_limit()
 
     import rclpy
 

@@ -1,6 +1,6 @@
 """The README's parameter tables against the running nodes, and every parameter described and ranged.
 
-One collection for the module (:func:`balbot_node.parameter_table.collect`: the seven nodes started
+One collection for the module (:func:`balbot_node.parameter_table.collect`: every node of NODES started
 with the robot file and asked over their parameter services), shared by the tests; the command line
 (``--check``/``--write``) is run as a user runs it.
 """

@@ -60,6 +60,7 @@ END_MARKER = '<!-- parameter-tables:end -->'
 #: (module, node name) in the order the README lists them: the twin, the loop, the recorder, the drivers.
 NODES = (
     ('balbot_sim.sim_node', 'sim_node'),
+    ('balbot_sim.emulator_node', 'emulator_node'),
     ('balbot_estimator.kalman_node', 'kalman_node'),
     ('balbot_controller.lqr_node', 'lqr_node'),
     ('balbot_analysis.recorder_node', 'recorder'),
@@ -165,7 +166,7 @@ def collect(params_file=None, timeout=60.0):
     scratch = tempfile.TemporaryDirectory(prefix='parameter_table_')
     # In a scratch directory: the recorder starts a bag in its working directory (its output
     # default '' is a dated path there), and the table must show that default, not a path of ours.
-    # All at once: on two cores seven rclpy start-ups take seconds each, and they overlap.
+    # All at once: on two cores each rclpy start-up takes seconds, and they overlap.
     with contextlib.chdir(scratch.name):
         processes = [(module, node, NodeProcess(module, params_file=params_file, remaps={'__ns': namespace}))
                      for module, node in NODES]

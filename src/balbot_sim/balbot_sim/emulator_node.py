@@ -40,7 +40,7 @@ from balbot_node.parameters import INT64_MAX, declare_parameter
 from balbot_node.qos import SENSOR_DATA
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
-from balbot_sim.robot_emulator import DevicePaths, Lines, RobotEmulator, Wiring
+from balbot_sim.robot_emulator import DevicePaths, EmulatorBusyError, Lines, RobotEmulator, Wiring
 from balbot_sim.twin import Push
 
 HELD = 'held at the initial state'
@@ -187,7 +187,7 @@ class EmulatorNode(Node):
 
 
 def main(args=None):
-    run_node('emulator_node', EmulatorNode, args, EmulatorNode.close)
+    run_node('emulator_node', EmulatorNode, args, EmulatorNode.close, start_errors=(EmulatorBusyError,))
 
 
 if __name__ == '__main__':

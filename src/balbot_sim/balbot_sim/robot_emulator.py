@@ -59,7 +59,7 @@ from balbot_model.imu_axes import ImuAxes
 from balbot_sim.imu_chip import Mpu6050Physics, settings_from_registers
 from balbot_sim.twin import MotorDrivenTwin
 
-__all__ = ['DevicePaths', 'Lines', 'RobotEmulator', 'Wiring', 'wheel_outputs']
+__all__ = ['DevicePaths', 'EmulatorBusyError', 'Lines', 'RobotEmulator', 'Wiring', 'wheel_outputs']
 
 MAX_CATCH_UP = 0.1  # s of physics one sync may integrate; a longer stall of this process is skipped and counted
 HISTORY = 200  # packets and replies the device emulators keep (they are for tests; the emulator runs for hours)
@@ -116,6 +116,24 @@ class DevicePaths:
     i2c: str
 
 
+class EmulatorBusyError(RuntimeError):
+    """The device paths are in use by another emulator."""
+
+
+def _serving(socket_path):
+    """Whether a live server accepts connections on ``socket_path`` (a stale file from a crash does not)."""
+    import socket
+
+    probe = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    try:
+        probe.connect(str(socket_path))
+    except OSError:
+        return False
+    finally:
+        probe.close()
+    return True
+
+
 def wheel_outputs(left_motor):
     """(Qik output of the left wheel, of the right wheel) as indices 0 (M0) and 1 (M1)."""
     left = 0 if left_motor == 'M0' else 1
@@ -160,6 +178,10 @@ class RobotEmulator:
 
     # --- life ------------------------------------------------------------
     def start(self):
+        """Serve the devices; :class:`EmulatorBusyError` if another emulator serves them already."""
+        if _serving(self.i2c.path):
+            raise EmulatorBusyError(f'another emulator serves {self.i2c.path} (its devices would be taken from it): '
+                                    'stop it, or give this one other device paths')
         self.qik.start()
         self.encoders.start()
         self.i2c.start()

@@ -20,7 +20,7 @@ from balbot_model import params
 from balbot_model.dynamics import PHI
 from balbot_model.imu_axes import ImuAxes
 from balbot_node.client import wait_until
-from balbot_sim.robot_emulator import DevicePaths, Lines, RobotEmulator, Wiring
+from balbot_sim.robot_emulator import DevicePaths, EmulatorBusyError, Lines, RobotEmulator, Wiring
 from balbot_sim.twin import MotorDrivenTwin
 
 ROBOT = params.load('mr_struggles_v1_1')
@@ -213,3 +213,10 @@ def test_a_reset_puts_it_back_held_and_the_encoders_go_on_from_where_they_were(e
     emulator.reset()
     assert emulator.twin.held and emulator.twin.state.tolist() == [0.0, 0.0, 0.0, 0.0]
     assert parse_counts(request_counts(port)[0]) == moved
+
+
+def test_a_second_emulator_on_the_same_devices_is_refused(emulated, tmp_path):
+    emulated()
+    paths = DevicePaths(str(tmp_path / 'qik'), str(tmp_path / 'encoders'), str(tmp_path / 'i2c.sock'))
+    with pytest.raises(EmulatorBusyError, match='another emulator serves'):
+        RobotEmulator(ROBOT, list(HELD_AT_5_DEG), paths).start()
