@@ -154,6 +154,26 @@ class GraphClient:
         """Names of the nodes discovered so far."""
         return self.node.get_node_names()
 
+    def service_provider(self, name, timeout=5.0):
+        """The node that serves ``name`` once discovery shows it (``/ns/node``, or ``node`` in the root),
+        or None after ``timeout`` [s]: sim_node and emulator_node both serve ``sim/*``."""
+        wanted = self.resolve(name)
+
+        def find():
+            for node, namespace in self.node.get_node_names_and_namespaces():
+                try:
+                    services = self.node.get_service_names_and_types_by_node(node, namespace)
+                except Exception:  # rclpy raises its C layer's NodeNameNonExistentError for a node just gone
+                    continue
+                if any(service == wanted for service, _ in services):
+                    return node if namespace == '/' else f'{namespace.rstrip("/")}/{node}'
+            return None
+
+        try:
+            return wait_until(find, timeout, f'a node serving {wanted}')
+        except TimeoutError:
+            return None
+
     def resolve(self, name):
         return name if name.startswith('/') else self.node.get_namespace().rstrip('/') + '/' + name
 

@@ -4,8 +4,8 @@ ros2cli is not installable on the pip path, so this command does the few
 things an operator needs of ``ros2 service call``, ``ros2 param`` and
 ``ros2 topic echo diagnostics``, by name rather than by service type:
 
-    op release | reset            sim_node's sim/release, sim/reset
-    op push [FORCE_N]             set sim_node's push_force (if given), then sim/push
+    op release | reset            sim/release, sim/reset (sim_node's, or the emulated robot's)
+    op push [FORCE_N]             set its push_force (if given), then sim/push
     op enable | disable           lqr_node's enable (std_srvs/SetBool true / false)
     op estimator-reset            kalman_node's reset
     op status                     one line: every node's diagnostics and whether the loop is ready
@@ -174,7 +174,10 @@ def _reach(node, action, timeout):
 
 
 def _trigger(client, node, service, timeout):
-    response = _reach(node, lambda: client.trigger(service, timeout), timeout)
+    """Call a Trigger service of ``node``; with ``node`` None, of the twin: the answer then names the node that
+    served it, sim_node or emulator_node (the emulated robot), found once the call has discovered it."""
+    response = _reach(node or SIM_NODE, lambda: client.trigger(service, timeout), timeout)
+    node = node or client.service_provider(service, timeout) or SIM_NODE
     if not response.success:
         raise OperatorError(f'{node} refused {service}: {response.message}')
     return f'{node}: {response.message}'
@@ -218,17 +221,21 @@ def _set(client, node_name, parameter, text, timeout):
 
 
 def cmd_release(client, arguments):
-    return _trigger(client, SIM_NODE, interface.SERVICE_SIM_RELEASE, arguments.timeout)
+    return _trigger(client, None, interface.SERVICE_SIM_RELEASE, arguments.timeout)
 
 
 def cmd_reset(client, arguments):
-    return _trigger(client, SIM_NODE, interface.SERVICE_SIM_RESET, arguments.timeout)
+    return _trigger(client, None, interface.SERVICE_SIM_RESET, arguments.timeout)
 
 
 def cmd_push(client, arguments):
-    if arguments.force is not None:
-        _set(client, SIM_NODE, 'push_force', float(arguments.force), arguments.timeout)
-    return _trigger(client, SIM_NODE, interface.SERVICE_SIM_PUSH, arguments.timeout)
+    if arguments.force is not None:  # on the node that serves sim/push, found first
+        node = client.service_provider(interface.SERVICE_SIM_PUSH, arguments.timeout)
+        if node is None:
+            raise OperatorError(f'no node serves {client.resolve(interface.SERVICE_SIM_PUSH)}: is {SIM_NODE} (or '
+                                f'emulator_node) running? (waited {arguments.timeout:g} s, ROS_DOMAIN_ID {_domain()})')
+        _set(client, node, 'push_force', float(arguments.force), arguments.timeout)
+    return _trigger(client, None, interface.SERVICE_SIM_PUSH, arguments.timeout)
 
 
 def cmd_enable(client, arguments):
