@@ -1,4 +1,4 @@
-"""How often a SIGKILLed publisher stalls the loop for Fast DDS's 1 s lock timeout (README, "Reliability").
+"""How often a SIGKILLed publisher stalls the loop for Fast DDS's 1 s lock timeout (docs/reliability.md).
 
     ./balbot run python bench/bench_dead_writer.py [--kills 40] [--out bench/results/dead_writer.json]
 

@@ -96,7 +96,7 @@ each twin round records:
   robot (where the drivers' own work is small and the twin's physics and
   three publishes are not there). The probe, the relays and the recorder
   always run at normal priority. A robot file that gives the loop nodes a
-  CPU wake-up limit (``max_wakeup_latency`` ≥ 0, README "Real-time
+  CPU wake-up limit (``max_wakeup_latency`` ≥ 0, docs/robot.md, "Real-time
   scheduling"; not the default since 2026-12-19) makes every process wake
   as fast while it is held, the probe and the recorder too; run such a file
   with ``--floor-wakeup-limit``, and the bench holds the same limit itself
@@ -408,7 +408,7 @@ def can_hold_wakeup_limit():
 def run_graph(graph, rate, duration, held=False, realtime='on', floor_wakeup_limit=False):
     """Start a graph, wait until it runs, record ``duration`` s; returns the round's records."""
     spec = GRAPHS[graph]
-    # With floor_wakeup_limit (loop nodes configured to hold a CPU wake-up limit of 0, README "Real-time
+    # With floor_wakeup_limit (loop nodes configured to hold a CPU wake-up limit of 0, docs/robot.md, "Real-time
     # scheduling") the bench holds the same for a floor's round.
     wakeup_limit = hold_wakeup_latency(0.0) if floor_wakeup_limit and not spec['twin'] else None
     watch = {topic: message_type(kind) for topic, kind in spec.get('watch', {}).items()}

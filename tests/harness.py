@@ -185,7 +185,7 @@ def watch_loop(probe, estimate=True):
     """Subscribe to everything the loop tests look at.
 
     :param estimate: also ``state``. A test that SIGKILLs the estimator leaves it out: Fast DDS's
-        shared-memory locks time out only after 1 s (README, "Reliability"), and a kill inside
+        shared-memory locks time out only after 1 s (docs/reliability.md), and a kill inside
         the estimator's write to this probe would stall the probe, and every other writer to it,
         lqr_node included, for that long.
     """

@@ -59,7 +59,8 @@ def test_the_robot_file_is_found_through_the_ament_index():
     assert found.read_text() == (SOURCE_BRINGUP / 'config' / 'balbot.yaml').read_text()
 
 
-# The rosdep key of each import; rosbags, foxglove and websockets have none (README, native path).
+# The rosdep key of each import; rosbags, foxglove and websockets have none (docs/robot.md, "On the robot:
+# native ROS 2").
 ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
     'serial': 'python3-serial', 'control': 'python-control-pip', 'filterpy': 'python3-filterpy-pip',

@@ -20,7 +20,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-imageio</exec_depend>  <!-- the animation of analyze; MP4 needs its ffmpeg plugin -->
   <exec_depend>python3-yaml</exec_depend>
-  <!-- rosbags has no rosdep key: pip install rosbags==0.11.9 (README, native path). -->
+  <!-- rosbags has no rosdep key: pip install rosbags==0.11.9 (docs/robot.md, "On the robot: native ROS 2"). -->
   <!-- viz_node: foxglove-sdk has no rosdep key either: pip install foxglove-sdk==0.30.3. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -15,7 +15,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>balbot_model</exec_depend>
-  <!-- rosbags has no rosdep key: pip install rosbags==0.11.9 (README, native path); cdr_input decodes kalman_node's IMU input with it. -->
+  <!-- rosbags has no rosdep key: pip install rosbags==0.11.9 (docs/robot.md, "On the robot: native ROS 2"); cdr_input decodes kalman_node's IMU input with it. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,4 +1,4 @@
-"""The fault suite: one fault at a time, injected into a balancing twin (issue 11, README "Reliability").
+"""The fault suite: one fault at a time, injected into a balancing twin (issue 11, docs/reliability.md).
 
 Every test starts sim_node, kalman_node and lqr_node as separate processes
 with the robot file, lets the controller into the loop by the readiness

@@ -1,4 +1,4 @@
-"""The offline workflow by hand, as README "Offline, by hand" documents it, over DDS with separate processes.
+"""The offline workflow by hand, as docs/offline.md, "Offline, by hand", documents it, over DDS with separate processes.
 
 Only the robot file: sim_node, kalman_node and lqr_node started in an unusual order (controller, twin,
 estimator); ``enable``, ``sim/release``: it balances; a push that topples it: it falls and the

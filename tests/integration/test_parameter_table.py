@@ -1,4 +1,4 @@
-"""The README's parameter tables against the running nodes, and every parameter described and ranged.
+"""The parameter tables of docs/parameters.md against the running nodes, and every parameter described and ranged.
 
 One collection for the module (:func:`balbot_node.parameter_table.collect`: every node of NODES started
 with the robot file and asked over their parameter services), shared by the tests; the command line
@@ -29,7 +29,7 @@ pytestmark = [
                        reason='robot hardware present: the drivers must not open it'),
 ]
 
-README = ROOT / 'README.md'
+TABLES = ROOT / 'docs' / 'parameters.md'
 
 
 @pytest.fixture(scope='module')
@@ -37,10 +37,11 @@ def tables():
     return {table.node: table for table in parameter_table.collect()}
 
 
-def test_the_readme_tables_are_what_the_running_nodes_describe(tables):
+def test_the_documented_tables_are_what_the_running_nodes_describe(tables):
     generated = render([tables[node] for _, node in NODES])
-    diff = check(README.read_text(), generated)
-    assert not diff, f'README.md is stale: python -m balbot_node.parameter_table --write README.md\n{diff}'
+    diff = check(TABLES.read_text(), generated)
+    assert not diff, ('docs/parameters.md is stale: python -m balbot_node.parameter_table --write '
+                      f'docs/parameters.md\n{diff}')
 
 
 @pytest.mark.parametrize('node', [node for _, node in NODES])
@@ -58,10 +59,10 @@ def test_rclpy_own_parameters_are_left_out(tables):
 
 
 def test_check_exits_1_with_a_diff_and_write_repairs_the_file(tables, tmp_path):
-    current = replace_tables(README.read_text(), render([tables[node] for _, node in NODES]))
+    current = replace_tables(TABLES.read_text(), render([tables[node] for _, node in NODES]))
     row = next(line for line in current.splitlines() if line.startswith('| `fall_angle` |'))
     stale_row = '| `fall_angle` | double | `0.5` | stale | | no |'
-    stale = tmp_path / 'README.md'
+    stale = tmp_path / 'parameters.md'
     stale.write_text(current.replace(row, stale_row))
 
     def run(*arguments):

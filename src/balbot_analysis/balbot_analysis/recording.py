@@ -18,7 +18,7 @@ from balbot_analysis.bag_io import TYPESTORE, BagWriter, resolve
 from balbot_model import interface
 from balbot_model.health import Health
 
-#: The balbot interface (README): recorded by default.
+#: The balbot interface (docs/interfaces.md): recorded by default.
 BALBOT_TOPICS = (
     interface.TOPIC_IMU_RAW, interface.TOPIC_JOINT_STATES, interface.TOPIC_STATE, interface.TOPIC_IMU_FILTERED,
     interface.TOPIC_WHEEL_TORQUE, interface.TOPIC_SIM_STATE, interface.TOPIC_DIAGNOSTICS,

@@ -1,4 +1,4 @@
-"""Numeric arrays from the balbot topics of a bag (README, Interfaces).
+"""Numeric arrays from the balbot topics of a bag (docs/interfaces.md).
 
 Each series keeps two clocks: ``stamp_ns``, the header stamp (when the
 sensor sample was taken; carried through ``state`` and ``wheel_torque``),

@@ -9,7 +9,7 @@
 
 # The loop's nodes (twin or drivers, estimator, controller) run under
 # SCHED_FIFO with their memory locked, so that other work on the machine
-# cannot delay the loop (README "Real-time scheduling"). Without the
+# cannot delay the loop (docs/robot.md, "Real-time scheduling"). Without the
 # privilege a node runs on at normal priority and says so in its
 # diagnostics (key "realtime").
 /**/sim_node:
@@ -38,7 +38,7 @@
     angle_measurement_variance: 1.04179e-02  # 34.2 deg^2
 
 # Hardware drivers (balbot_driver): on the robot they replace sim_node. Only
-# what depends on the wiring is here; see README "On the robot: drivers".
+# what depends on the wiring is here; see docs/robot.md, "On the robot: drivers".
 /**/imu_node:
   ros__parameters:
     realtime_priority: 50

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  SROS2 access-control policy for the robot graph (README "Security"): one enclave per node, and
+  SROS2 access-control policy for the robot graph (docs/reliability.md, "Security"): one enclave per node, and
   only lqr_node may publish wheel_torque. Format: ROS 2 design article 181 ("ROS 2 Access Control
   Policies", policy version 0.2.0). The common node profile (parameter services, rosout, type
   descriptions) is included from sros2's own templates, as the sros2 examples do.

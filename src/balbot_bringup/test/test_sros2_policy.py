@@ -1,7 +1,7 @@
 """The SROS2 policy (config/sros2_policy.xml): well-formed, on the contract's names, one wheel_torque publisher.
 
-What sros2 does with it cannot be checked here (README "Security": no security plugins in these wheels);
-what can be checked is that the policy says what the README says it says.
+What sros2 does with it cannot be checked here (docs/reliability.md, "Security": no security plugins in these wheels);
+what can be checked is that the policy says what docs/reliability.md says it says.
 """
 
 import xml.etree.ElementTree as ElementTree

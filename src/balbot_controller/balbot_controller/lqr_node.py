@@ -26,7 +26,7 @@ Safety:
   (``publish_stalls``, ``longest_publish`` in diagnostics) and logged: the
   middleware held the loop. Fast DDS does so for up to 1 s when a process
   dies inside a shared-memory write to a reader this node also writes to
-  (README, "Reliability"); meanwhile the motor side's own command timeout
+  (docs/reliability.md); meanwhile the motor side's own command timeout
   brakes the wheels.
 
 ``max_torque`` and ``fall_angle`` can be changed at run time within their

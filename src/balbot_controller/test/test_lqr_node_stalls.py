@@ -2,7 +2,7 @@
 
 Runs LqrNode in this process with its publisher replaced by one that advances a
 fake monotonic clock by a set time, so no timing goes into the verdict. The
-real case is Fast DDS's 1 s interprocess lock timeout (README, "Reliability").
+real case is Fast DDS's 1 s interprocess lock timeout (docs/reliability.md).
 """
 
 import pytest

@@ -17,7 +17,7 @@ plausible-looking wrong line: ROSArduinoBridge lines carry no checksum, and
 a line off by a few hundred counts is well within the speed bound (about
 1400 counts per 10 ms sample) but not within what the motor can do to a
 free wheel in one sample (about 290 counts of second difference at 100 Hz:
-README "On the robot: drivers"). Smaller errors are indistinguishable from
+docs/robot.md, "On the robot: drivers"). Smaller errors are indistinguishable from
 motion. If the next reading continues from the jumped value, the counter
 really restarted: the angle carries on from where it was, and so it does
 after :meth:`WheelOdometry.mark_discontinuity` (a reconnect).

@@ -24,7 +24,7 @@ depth with :class:`CommandSources`:
   command timeout takes over, as it would after a lost controller.
 
 This is not authentication: a publisher that copies stamps from ``state``
-gets through. The real defence is SROS2 (README "Security").
+gets through. The real defence is SROS2 (docs/reliability.md, "Security").
 """
 
 __all__ = ['CommandSources', 'UNATTRIBUTED', 'qualified_name']

@@ -1,4 +1,4 @@
-"""The names the nodes agree on over DDS (README "Interfaces"); plain data, no rclpy.
+"""The names the nodes agree on over DDS (docs/interfaces.md); plain data, no rclpy.
 
 ``joint_states`` and ``wheel_torque`` are sensor_msgs/JointState with one
 entry per wheel, :data:`WHEEL_JOINTS`, matched by name (the order in a

@@ -45,7 +45,7 @@ Granting it on the robot: either run the nodes as a user with
 ``@realtime - rtprio 98`` and ``@realtime - memlock unlimited`` in
 ``/etc/security/limits.d/`` (and that user in group ``realtime``), or start
 them from a systemd unit with ``LimitRTPRIO=98`` and ``LimitMEMLOCK=infinity``
-(README, "Real-time scheduling"). No rclpy here.
+(docs/robot.md, "Real-time scheduling"). No rclpy here.
 """
 
 import ctypes

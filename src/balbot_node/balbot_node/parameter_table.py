@@ -1,4 +1,4 @@
-"""The README's parameter tables, generated from what the running nodes describe.
+"""The parameter tables of docs/parameters.md, generated from what the running nodes describe.
 
 Each node is started as a user starts it (``python -m <pkg>.<module>
 --ros-args --params-file <robot file>``, :class:`~balbot_node.processes.NodeProcess`)
@@ -12,8 +12,8 @@ own parameters (``use_sim_time``, ``start_type_description_service``,
 Usage::
 
     python -m balbot_node.parameter_table            # print the tables
-    python -m balbot_node.parameter_table --write README.md
-    python -m balbot_node.parameter_table --check README.md   # exit 1 and a diff if they differ
+    python -m balbot_node.parameter_table --write docs/parameters.md
+    python -m balbot_node.parameter_table --check docs/parameters.md   # exit 1 and a diff if they differ
 
 ``--write`` replaces the text between ``<!-- parameter-tables:begin -->`` and
 ``<!-- parameter-tables:end -->``. The nodes run under a namespace of their
@@ -57,7 +57,7 @@ __all__ = [
 BEGIN_MARKER = '<!-- parameter-tables:begin -->'
 END_MARKER = '<!-- parameter-tables:end -->'
 
-#: (module, node name) in the order the README lists them: the twin, the loop, the recorder, the drivers.
+#: (module, node name) in the order docs/parameters.md lists them: the twin, the loop, the recorder, the drivers.
 NODES = (
     ('balbot_sim.sim_node', 'sim_node'),
     ('balbot_sim.emulator_node', 'emulator_node'),
@@ -239,8 +239,8 @@ def render(tables, params_file=None):
     """
     source = _display_path(Path(params_file) if params_file is not None else robot_file())
     lines = [
-        f'Generated from the running nodes by `python -m balbot_node.parameter_table --write README.md` (a test '
-        f'checks it): what `describe_parameters` and `get_parameters` answer, each node started with the robot '
+        f'Generated from the running nodes by `python -m balbot_node.parameter_table --write docs/parameters.md` '
+        f'(a test checks it): what `describe_parameters` and `get_parameters` answer, each node started with the robot '
         f'file (`{source}`), so *default* is the value the node runs with. rclpy\'s own parameters '
         f'(`use_sim_time`, `start_type_description_service`, `qos_overrides.*`) are left out. Ranges are '
         f'inclusive and enforced by rclpy, at start-up and on `ros2 param set`; a *read-only* parameter is read '
@@ -313,7 +313,7 @@ def replace_tables(text, generated):
     return f'{head}{BEGIN_MARKER}\n\n{generated}\n{END_MARKER}{tail}'
 
 
-def check(text, generated, name='README.md'):
+def check(text, generated, name='docs/parameters.md'):
     """The unified diff from ``text`` to ``text`` with ``generated`` tables; '' when they agree."""
     expected = replace_tables(text, generated)
     return ''.join(difflib.unified_diff(text.splitlines(keepends=True), expected.splitlines(keepends=True),

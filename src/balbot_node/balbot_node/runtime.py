@@ -12,7 +12,7 @@ One runner, so that every node behaves the same at its edges:
 - the process ends within ``STOP_DEADLINE`` of the signal even if the
   middleware's teardown hangs: with status 0 if the release was done, else 1;
   a release still running (a bag being closed) gets more time, never cut;
-- the node spins on rclpy's EventsExecutor (README, "Nodes of the closed loop"),
+- the node spins on rclpy's EventsExecutor (docs/interfaces.md, "Nodes of the closed loop"),
   with what it built at start-up frozen out of the garbage collector
   (:func:`balbot_model.realtime.freeze_start_up_objects`: otherwise its first
   full collection stops it for up to 67 ms).

@@ -7,7 +7,7 @@ The OS side is :mod:`balbot_model.realtime`. Three read-only parameters:
 - ``max_wakeup_latency`` [s] (< 0, the default, = no limit): also hold the kernel's CPU wake-up
   latency limit (PM QoS) while the node runs (only when a priority is requested). Opt-in, where
   measured to help: on a VM whose idle vCPUs then spin, the host takes them away for 100 ms at a
-  time (README, "Real-time scheduling").
+  time (docs/robot.md, "Real-time scheduling").
 
 What the node got goes into its diagnostics under ``realtime``; a refusal is
 logged once as a warning and the node runs on at normal priority.
@@ -34,5 +34,5 @@ def declare_realtime(node, health):
     health.record(KEY_REALTIME, result.describe())
     if priority > 0 and result.detail:
         node.get_logger().warning(f'real-time scheduling: {result.detail}; running on without it '
-                                  '(README, "Real-time scheduling")')
+                                  '(docs/robot.md, "Real-time scheduling")')
     return result
