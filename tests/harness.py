@@ -223,8 +223,22 @@ def run_twin_for(probe, seconds):
     return start
 
 
-def release_push_and_wait(probe, balance_time=10.0, push_after=3.0):
-    """Release the held twin, push it once, let it balance; returns the release stamp."""
+def wait_for_live_loop(probe, max_age=0.05, state_topic='state'):
+    """Until the controller's input ``state_topic`` and ``wheel_torque`` both arrived within ``max_age`` [s]
+    (watch_loop's subscriptions): released inside a stall of the host (docs/robot.md, "Real-time
+    scheduling"), the twin starts without its controller."""
+    def age(topic):
+        received = probe.received(topic)
+        return time.monotonic() - received[-1][0] if received else math.inf
+
+    wait_until(lambda: max(age(state_topic), age('wheel_torque')) <= max_age, 10.0,
+               lambda: f'{state_topic} and wheel_torque within {max_age} s (ages {age(state_topic):.3f}, '
+                       f'{age("wheel_torque"):.3f} s)')
+
+
+def release_push_and_wait(probe, balance_time=10.0, push_after=3.0, state_topic='state'):
+    """Release the held twin once the loop runs, push it once, let it balance; returns the release stamp."""
+    wait_for_live_loop(probe, state_topic=state_topic)
     assert probe.trigger('sim/release').success
     released = twin_time(probe)
     run_twin_for(probe, push_after)
@@ -239,7 +253,26 @@ def truth_after(probe, since):
     return np.array(rows)
 
 
-def assert_balanced(truth, balance_time):
-    assert truth[-1, 0] - truth[0, 0] > balance_time - 1.0, 'the twin stopped publishing'
-    assert np.abs(truth[:, 1]).max() < math.radians(45.0), 'the twin fell'
-    assert abs(truth[-1, 1]) < math.radians(1.0), f'ended at {math.degrees(truth[-1, 1]):.2f} deg'
+STALL_KEYS = ('state_gaps', 'bridged_outputs', 'publish_stalls', 'physics_overruns', 'samples_missed')
+
+
+def loop_report(probe):
+    """What each node last reported of stalls and rejections: for the message of a failed loop test."""
+    reported = {}
+    for _, message in probe.received('diagnostics'):
+        for status in message.status:
+            counts = {key: value for key, value in values(status).items()
+                      if key in STALL_KEYS or key.startswith('rejected_')}
+            reported[status.name.split(':')[0]] = counts
+    return '; '.join(f'{name}: {counts}' for name, counts in sorted(reported.items()) if counts) or 'no diagnostics'
+
+
+def assert_balanced(truth, balance_time, probe=None):
+    """The ground truth ``truth`` (truth_after) stayed up and ended upright; a failure names the loop's stalls."""
+    report = f'; {loop_report(probe)}' if probe is not None else ''
+    assert truth[-1, 0] - truth[0, 0] > balance_time - 1.0, 'the twin stopped publishing' + report
+    worst = np.abs(truth[:, 1]).argmax()
+    assert abs(truth[worst, 1]) < math.radians(45.0), (
+        f'the twin fell ({math.degrees(truth[worst, 1]):.0f} deg {truth[worst, 0] - truth[0, 0]:.2f} s after the '
+        f'release){report}')
+    assert abs(truth[-1, 1]) < math.radians(1.0), f'ended at {math.degrees(truth[-1, 1]):.2f} deg{report}'

@@ -43,6 +43,7 @@ from harness import (
     twin_time,
     values,
     wait_for_count,
+    wait_for_live_loop,
     wait_for_loop,
     wait_for_status,
     wait_until,
@@ -65,6 +66,7 @@ class Loop:
         self.sim = nodes('balbot_sim.sim_node')
         self.processes = [self.kalman, self.lqr, self.sim]
         wait_for_loop(probe, self.processes)
+        wait_for_live_loop(probe)
         assert probe.trigger(interface.SERVICE_SIM_RELEASE).success
         self.assert_balancing(2.0)
         self.max_torque = float(probe.get_parameters('lqr_node', ['max_torque'])['max_torque'])

@@ -22,6 +22,7 @@ from harness import (
     stamp,
     truth_after,
     twin_time,
+    wait_for_live_loop,
     wait_for_loop,
     wait_until,
     watch_loop,
@@ -70,7 +71,7 @@ def test_the_robots_graph_balances_the_emulated_robot_from_5_degrees_and_a_push(
     watch_loop(probe)
     robot_graph(sections)
     released = release_push_and_wait(probe, balance_time=8.0)
-    assert_balanced(truth_after(probe, released), 8.0)
+    assert_balanced(truth_after(probe, released), 8.0, probe)
     estimate = np.array([(stamp(m), m.position[1]) for _, m in probe.received('state') if stamp(m) >= released])
     truth = truth_after(probe, released)
     error = estimate[:, 1] - np.interp(estimate[:, 0], truth[:, 0], truth[:, 1])
@@ -84,6 +85,7 @@ def test_the_robots_graph_balances_the_emulated_robot_from_5_degrees_and_a_push(
 def test_a_robot_file_that_miswires_the_robot_makes_it_fall(robot_graph, probe, sections, what):
     watch_loop(probe)
     robot_graph(sections)  # the loop closes: the drivers, estimator and controller all run
+    wait_for_live_loop(probe)
     assert probe.trigger(interface.SERVICE_SIM_RELEASE).success
     released = twin_time(probe)
 

@@ -112,11 +112,12 @@ def run_twin(arguments):
             if arguments.emulated_robot else LoopReadiness(recorded=recorded)
         monitor = ReadinessMonitor(client, readiness=readiness)
         monitor.wait(STARTUP_TIMEOUT, nodes)
-        monitor.close()
         # The twin's lqr_node is armed already (autostart); enabling again restarts its latency figures (and,
         # on the robot's graph, qik_node's restart at the first torque after the disarmed zeros), so that the
         # summary describes the free run, not the start-up seconds while the robot was held.
         client.set_bool(interface.SERVICE_ENABLE, True)
+        monitor.wait_live()  # let go while the loop runs, not inside a stall of the host
+        monitor.close()
         print(f'[twin] {client.trigger(interface.SERVICE_SIM_RELEASE).message}', flush=True)
         time.sleep(arguments.push_at)  # the twin runs on its own: nothing to wait for but the clock
         print(f'[twin] push: {client.trigger(interface.SERVICE_SIM_PUSH).message}', flush=True)

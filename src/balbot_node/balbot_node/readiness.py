@@ -35,6 +35,7 @@ the first missing link and the node responsible.
 """
 
 import threading
+import time
 from collections import deque
 
 from balbot_model import interface
@@ -83,9 +84,12 @@ class LoopReadiness:
                 self._known.discard(self._stamps.popleft())
 
     def on_torque(self, stamp_ns):
+        """Count a torque that answers a state; returns whether it did."""
         with self._lock:
             if stamp_ns in self._known:
                 self.answered += 1
+                return True
+            return False
 
     def on_status(self, hardware_id, name, values):
         """One DiagnosticStatus: its hardware id, name and {key: value}."""
@@ -152,6 +156,7 @@ class ReadinessMonitor:
 
         self.client = client
         self.readiness = readiness or LoopReadiness()
+        self.last_answer = None  # time.monotonic() of the last torque that answered a state
         deep_best_effort = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         node = client.node
         self.subscriptions = [
@@ -164,7 +169,8 @@ class ReadinessMonitor:
         self.readiness.on_state(_stamp_ns(message))
 
     def _on_torque(self, message):
-        self.readiness.on_torque(_stamp_ns(message))
+        if self.readiness.on_torque(_stamp_ns(message)):
+            self.last_answer = time.monotonic()
 
     def _on_diagnostics(self, message):
         for status in message.status:
@@ -189,6 +195,21 @@ class ReadinessMonitor:
         if dead:
             raise NotReadyError('node exited before the loop closed: '
                                 + ', '.join(f'{p.log_path} (exit {p.process.returncode})' for p in dead))
+
+    def wait_live(self, max_age=0.05, timeout=10.0):
+        """Until a torque answering a state came within the last ``max_age`` [s]: the loop is running now.
+
+        The contract, once met, says the loop closed; letting go of the robot right then needs it to be
+        running still. On a shared VM the host takes a vCPU away for 100 ms at times (docs/robot.md,
+        "Real-time scheduling"): released inside such a stall, the robot starts without its controller.
+        """
+        def live():
+            return self.last_answer is not None and time.monotonic() - self.last_answer <= max_age
+
+        def last():
+            return 'never' if self.last_answer is None else f'{time.monotonic() - self.last_answer:.3f} s ago'
+
+        wait_until(live, timeout, lambda: f'an answered state within {max_age:g} s (last: {last()})')
 
     def close(self):
         """Stop listening: the subscriptions cost CPU once the loop is known to run."""
