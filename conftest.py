@@ -4,9 +4,10 @@ Each pytest session gets its own ROS_DOMAIN_ID, and discovery stays on
 localhost, so parallel sessions on one machine never see each other's nodes.
 
 Every test that starts nodes as processes or talks DDS (it uses the
-``nodes`` or ``probe`` fixture) is marked ``graph`` here, so no such test can
-miss the marker: ``./balbot test -m "not graph"`` is the fast unit subset,
-which starts no DDS process.
+``nodes`` or ``probe`` fixture, or their module-scoped twins ``module_nodes``
+and ``module_probe``, which tests that share one graph use) is marked
+``graph`` here, so no such test can miss the marker: ``./balbot test -m "not
+graph"`` is the fast unit subset, which starts no DDS process.
 """
 
 import os
@@ -17,7 +18,7 @@ os.environ.setdefault('PYTHONUNBUFFERED', '1')
 
 import pytest  # noqa: E402
 
-GRAPH_FIXTURES = {'nodes', 'probe'}
+GRAPH_FIXTURES = {'nodes', 'probe', 'module_nodes', 'module_probe'}
 
 
 def pytest_configure(config):
@@ -30,19 +31,15 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.graph)
 
 
-@pytest.fixture
-def probe():
-    """A test-side rclpy node (see :class:`harness.Probe`)."""
+def _probe(name):
     from harness import Probe
 
-    probe = Probe()
+    probe = Probe(name)
     yield probe
     probe.close()
 
 
-@pytest.fixture
-def nodes():
-    """Start nodes with ``nodes(module, ...)``; all are stopped at teardown."""
+def _nodes():
     from harness import NodeProcess
 
     started = []
@@ -56,3 +53,27 @@ def nodes():
     for process in started:
         if process.alive():
             process.stop()
+
+
+@pytest.fixture
+def probe():
+    """A test-side rclpy node (see :class:`harness.Probe`)."""
+    yield from _probe('test_probe')
+
+
+@pytest.fixture
+def nodes():
+    """Start nodes with ``nodes(module, ...)``; all are stopped at teardown."""
+    yield from _nodes()
+
+
+@pytest.fixture(scope='module')
+def module_probe():
+    """A probe for the tests of one module that share a graph (each leaves it as it found it)."""
+    yield from _probe('module_probe')
+
+
+@pytest.fixture(scope='module')
+def module_nodes():
+    """``nodes`` for a graph the tests of one module share; stopped after the module's last test."""
+    yield from _nodes()

@@ -1,9 +1,13 @@
 """The fault suite: one fault at a time, injected into a balancing twin (issue 11, docs/reliability.md).
 
-Every test starts sim_node, kalman_node and lqr_node as separate processes
-with the robot file, lets the controller into the loop by the readiness
-contract, releases the twin, and checks it balances. Then it injects one
-fault and asserts the same four things:
+The tests share one graph: sim_node, kalman_node and lqr_node as separate
+processes with the robot file, the controller let into the loop by the
+readiness contract, the twin released and balancing. Each test finds it
+balancing, injects one fault and asserts the same four things (counts
+relative to what the nodes had counted when the test began), and leaves it
+balancing again: the next test checks that it did. A test whose fault the
+graph cannot survive (a killed controller) marks it spent, and the next test
+gets a new one. Per test:
 
 1. every node that should survive is still alive;
 2. the node that met the fault counted it in its diagnostics;
@@ -56,11 +60,11 @@ UPRIGHT = math.radians(10.0)  # |θ| a balancing twin stays within after a fault
 
 
 class Loop:
-    """The balancing graph of one test and the checks every fault test makes."""
+    """The balancing graph the tests share, and the checks every fault test makes."""
 
     def __init__(self, nodes, probe):
         self.probe = probe
-        watch_loop(probe)
+        self.spent = False  # a test left it unable to balance: the next one needs a new graph
         self.kalman = nodes('balbot_estimator.kalman_node')
         self.lqr = nodes('balbot_controller.lqr_node', params={'autostart': True})
         self.sim = nodes('balbot_sim.sim_node')
@@ -70,11 +74,20 @@ class Loop:
         assert probe.trigger(interface.SERVICE_SIM_RELEASE).success
         self.assert_balancing(2.0)
         self.max_torque = float(probe.get_parameters('lqr_node', ['max_torque'])['max_torque'])
+        self.begin()
+
+    def begin(self):
+        """A test begins: what each node has counted so far is its baseline."""
+        self.baseline = {}
+        for node in ('sim_node', 'kalman_node', 'lqr_node'):
+            status = latest_status(self.probe, node)
+            self.baseline[node] = values(status) if status is not None else {}
 
     def counted(self, node, reason, at_least=1):
-        """Until ``node`` has counted ``at_least`` rejections for ``reason``; returns the count."""
+        """Until ``node`` has counted ``at_least`` more rejections for ``reason`` in this test; returns them."""
         key = f'rejected_{reason}'
-        return int(values(wait_for_count(self.probe, node, key, at_least))[key])
+        before = int(self.baseline[node].get(key, 0))
+        return int(values(wait_for_count(self.probe, node, key, before + at_least))[key]) - before
 
     def assert_alive(self, *processes):
         for process in processes or self.processes:
@@ -98,16 +111,47 @@ class Loop:
         worst = max(abs(p) for p in pitch)
         assert worst < UPRIGHT, f'the twin leaned to {math.degrees(worst):.1f} deg'
 
-    def assert_survived(self, *processes):
-        """Alive, safe, and still balancing a few seconds on."""
-        self.assert_balancing()
+    def assert_survived(self, *processes, seconds=4.0):
+        """Alive, safe, and still balancing ``seconds`` on."""
+        self.assert_balancing(seconds)
         self.assert_alive(*processes)
         self.assert_wheels_safe()
 
 
+@pytest.fixture(scope='module')
+def graphs(module_nodes, module_probe):
+    """The module's graph, started for the first test that needs it and again after a spent one."""
+    watch_loop(module_probe)
+    holder = {}
+    yield holder
+    if 'loop' in holder:
+        for process in holder['loop'].processes:
+            if process.alive():
+                process.stop()
+
+
 @pytest.fixture
-def loop(nodes, probe):
-    return Loop(nodes, probe)
+def loop(graphs, module_nodes, module_probe):
+    """The shared graph, found balancing and alive; a spent one is replaced first."""
+    current = graphs.get('loop')
+    if current is not None and current.spent:
+        for process in current.processes:
+            if process.alive():
+                process.stop()
+        current = None
+    if current is None:
+        current = graphs['loop'] = Loop(module_nodes, module_probe)
+    else:
+        current.assert_alive()
+        current.assert_balancing(1.0)
+        current.begin()
+    return current
+
+
+@pytest.fixture
+def probe(module_probe):
+    """The module's probe: it watches the shared graph (conftest's own would be a second node)."""
+    return module_probe
 
 
 @pytest.fixture
@@ -158,11 +202,11 @@ def test_a_rogue_publisher_is_named_and_cannot_topple_the_twin(loop, rogue):
     # At least half of the rogue's best-effort messages arrived and were rejected (lqr_node's own
     # degraded-mode outputs, stamped with its clock, would be rejected too while the rogue is there).
     rejected = loop.counted('sim_node', 'torque_unattributed', at_least=sent // 2)
-    loop.assert_survived()
-    print(f'rogue: {sent} sent, {rejected} rejected as unattributed, the twin balanced on')
     rogue.node.destroy_publisher(torque)  # the intruder goes: the alarm clears
     wait_for_status(loop.probe, 'sim_node', lambda s: values(s).get('wheel_torque_intruders') == 'none',
                     what='sim_node clearing the intruder alarm')
+    loop.assert_survived()  # and, with every command used again, it balances on: as the next test finds it
+    print(f'rogue: {sent} sent, {rejected} rejected as unattributed, the twin balanced on')
 
 
 def test_a_future_stamped_sample_does_not_lock_the_estimator_out(loop, probe):
@@ -213,15 +257,27 @@ def test_invalid_run_time_parameters_are_refused_with_a_reason(loop, probe, node
     [(_, successful, reason)] = probe.set_parameters(node, {name: value})
     assert not successful and reason, f'{node} accepted {name} := {value}'
     assert probe.get_parameters(node, [name])[name] == before
+    loop.assert_survived(seconds=1.5)  # refused: nothing changed, so a short look suffices
+
+
+def test_a_short_estimator_stall_is_bridged(loop):
+    """SIGSTOP of kalman_node for 30 ms, then SIGCONT: lqr_node holds the torque over the gap; it balances on."""
+    bridged_before = int(values(latest_status(loop.probe, 'lqr_node')).get('bridged_outputs', 0))
+    loop.kalman.process.send_signal(signal.SIGSTOP)
+    time.sleep(0.03)  # the fault: a 30 ms stall (less than the 50 ms the bridge covers)
+    loop.kalman.process.send_signal(signal.SIGCONT)
+    wait_for_count(loop.probe, 'lqr_node', 'bridged_outputs', bridged_before + 1)
     loop.assert_survived()
 
 
+# Last: it leaves the graph spent (a test after it would get a new one, at the cost of a start-up).
 def test_a_dead_controller_leaves_the_wheels_at_zero_within_the_command_timeout(loop):
     """SIGKILL of lqr_node: sim_node drops its last command after command_timeout (50 ms), as the Qik's does."""
     # lqr_node's stamps and the twin's are system time (real_time_factor 1), as time.time() is. lqr_node sends
     # nothing once SIGKILL is sent: the instant before is the reference (kill() returns only after the teardown,
     # tens of ms later).
     killed = time.time()
+    loop.spent = True  # without its controller the twin falls: the next test needs a new graph
     loop.lqr.kill()
     command_timeout = 0.05
     # The last command may reach the twin after the kill: in flight, or queued while sim_node waits for a core.
@@ -244,13 +300,3 @@ def test_a_dead_controller_leaves_the_wheels_at_zero_within_the_command_timeout(
         'stale'), what='sim_node reporting the command stale')
     loop.assert_alive(loop.sim, loop.kalman)
     loop.assert_wheels_safe()
-
-
-def test_a_short_estimator_stall_is_bridged(loop):
-    """SIGSTOP of kalman_node for 30 ms, then SIGCONT: lqr_node holds the torque over the gap; it balances on."""
-    bridged_before = int(values(latest_status(loop.probe, 'lqr_node')).get('bridged_outputs', 0))
-    loop.kalman.process.send_signal(signal.SIGSTOP)
-    time.sleep(0.03)  # the fault: a 30 ms stall (less than the 50 ms the bridge covers)
-    loop.kalman.process.send_signal(signal.SIGCONT)
-    wait_for_count(loop.probe, 'lqr_node', 'bridged_outputs', bridged_before + 1)
-    loop.assert_survived()

@@ -29,6 +29,9 @@ from balbot_model.linearization import linearize
 # Weights whose LQR settles within the motor limits at 200 Hz (a weight-search result).
 SETTLING_WEIGHTS = ((2e-5, 1.5e-3, 3.7e-5, 1.76e-2), 1.0)
 QUICK = RecoveryCriterion(horizon=2.0, dwell=0.7)  # short enough for the unit subset, long enough to settle
+# RK4 steps of 2.5 ms (half a control period, half the actuator lag) where a test compares the search with
+# itself: 2.5 times fewer steps than the 1 ms default, for the unit subset's minute.
+COARSE_STEP = 2.5e-3
 
 
 @pytest.fixture(scope='module')
@@ -84,12 +87,12 @@ def test_criterion_rejects_nonsense():
 
 
 def test_bisection_agrees_with_direct_check_inside_and_outside(robot, settling_gain):
-    simulator = BatchSimulator(robot)
+    simulator = BatchSimulator(robot, physics_step=COARSE_STEP)
     tolerance = math.radians(0.05)
     found = recovery_angles(simulator, settling_gain, QUICK, tolerance=tolerance)
     angle, failure = found.angle[0], found.first_failure[0]
     assert 0.0 < angle < failure <= angle + tolerance
-    fresh = BatchSimulator(robot)
+    fresh = BatchSimulator(robot, physics_step=COARSE_STEP)
     inside = recovers(fresh, settling_gain, [angle - tolerance, angle], QUICK)
     outside = recovers(fresh, settling_gain, [failure, failure + tolerance], QUICK)
     assert inside.tolist() == [RECOVERED] * 2
@@ -100,7 +103,7 @@ def test_bisection_agrees_with_direct_check_inside_and_outside(robot, settling_g
 
 
 def test_search_over_several_controllers_equals_one_at_a_time(robot, model, settling_gain):
-    simulator = BatchSimulator(robot)
+    simulator = BatchSimulator(robot, physics_step=COARSE_STEP)
     gains = np.array([settling_gain, design_lqr(model).gain, 0.5 * settling_gain])
     together = recovery_angles(simulator, gains, QUICK, tolerance=math.radians(0.2))
     for i, gain in enumerate(gains):
@@ -150,7 +153,7 @@ def test_more_battery_voltage_recovers_from_more_tilt(robot, settling_gain):
 def test_command_writes_tables_and_plots(tmp_path, capsys):
     out = tmp_path / 'roa'
     roa.main(['--out', str(out), '--search-candidates', '4', '--sweeps', 'voltage', '--map-size', '4', '3',
-              '--horizon', '2', '--dwell', '0.5', '--tolerance', '0.5'])
+              '--horizon', '2', '--dwell', '0.5', '--tolerance', '0.5', '--physics-step', str(COARSE_STEP)])
     summary = json.loads((out / 'summary.json').read_text())
     rows = {row['controller']: row for row in summary['side_by_side']}
     paper = rows['paper design (eq. 35-36 on this model)']
