@@ -1,4 +1,12 @@
-"""LQR design with python-control (§5, eq. 35-36, Table 3).
+"""LQR design (§5, eq. 35-36, Table 3).
+
+The continuous algebraic Riccati equation AᵀX + XA − XBR⁻¹BᵀX + Q = 0 is
+solved by scipy's ``solve_continuous_are``, and K = R⁻¹BᵀX: exactly what
+python-control's ``lqr`` computes where slycot is absent (0.10.2, its
+``care`` with method 'scipy'), to the last bit for the weights tested
+(test_table3). Not through python-control itself: importing it (scipy.signal,
+scipy.stats, matplotlib) took 2.3 s of every lqr_node start here, the rest of
+the node 0.4 s. The analysis tools keep using python-control.
 
 Sign convention: python-control's ``lqr`` returns K for u = −Kx, and so do
 we (:attr:`LqrDesign.gain`). The paper's MATLAB code writes
@@ -10,8 +18,8 @@ row is our K = [−1.0000 −57.4808 0.1385 −7.7517].
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
+import scipy.linalg
 
 
 class WeightError(ValueError):
@@ -60,12 +68,13 @@ def design_lqr(linear_model, state_weights=(1.0, 1.0, 1.0, 1.0), input_weight=1.
         (e.g. a zero weight on θ leaves an unstable mode undetectable).
     """
     Q, R = validate_weights(state_weights, input_weight)
+    A, B = linear_model.A, linear_model.B
     try:
-        K, S, poles = control.lqr(linear_model.A, linear_model.B, Q, R)
-    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as error:
+        S = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    except (ValueError, np.linalg.LinAlgError) as error:
         raise WeightError(f'no stabilizing LQR for these weights: {error}') from error
-    K = np.asarray(K, dtype=float).reshape(4)
-    poles = np.asarray(poles)
+    K = np.linalg.solve(R, B.T @ S).reshape(4)
+    poles = np.linalg.eigvals(A - B @ K.reshape(1, 4))
     if not np.all(np.real(poles) < 0.0):
         raise WeightError(f'weights give an unstable closed loop (poles {poles})')
     return LqrDesign(gain=K, riccati=np.asarray(S), closed_loop_poles=poles)

@@ -72,3 +72,26 @@ def test_motor_sizing_eq1_to_eq3():
     assert sizing.torque_per_motor == pytest.approx(0.0171, abs=5e-5)
     assert sizing.power == pytest.approx(expected_torque / 2 * 400 / 60 * 2 * math.pi, rel=1e-12)
     assert sizing.motor_power == pytest.approx(sizing.power / 0.8, rel=1e-12)
+
+
+@pytest.mark.parametrize(('state_weights', 'input_weight'), [
+    ((1.0, 1.0, 1.0, 1.0), 1.0),  # eq. 35-36
+    ((1e-6, 1e-3, 1e-5, 1e-5), 1.0),  # the robot file's
+    ((2e-5, 1.5e-3, 3.7e-5, 1.76e-2), 1.0),
+    ((1.0, 0.0, 1.0, 1.0), 1e-3),
+    ((1e3, 10.0, 1.0, 1.0), 1e-3),
+])
+def test_the_design_is_python_controls_lqr(state_weights, input_weight):
+    """design_lqr solves the Riccati equation with scipy, as python-control's lqr does without slycot."""
+    import control
+
+    from balbot_model import params
+    from balbot_model.dynamics import WheeledPendulum
+    from balbot_model.linearization import linearize
+
+    for model in (sweep_row(0.0).model, linearize(WheeledPendulum(params.load('mr_struggles_v1_1').body))):
+        ours = design_lqr(model, state_weights, input_weight)
+        gain, riccati, poles = control.lqr(model.A, model.B, np.diag(state_weights), [[input_weight]])
+        np.testing.assert_allclose(ours.gain, np.asarray(gain).ravel(), rtol=1e-12, atol=0.0)
+        np.testing.assert_allclose(ours.riccati, riccati, rtol=1e-12, atol=0.0)
+        np.testing.assert_allclose(np.sort_complex(ours.closed_loop_poles), np.sort_complex(poles), rtol=1e-9)

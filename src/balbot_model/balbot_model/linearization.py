@@ -14,7 +14,6 @@ Table 3 use +E⁻¹H, which is also what eq. 25 gives. We follow eq. 25.
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 
@@ -32,6 +31,8 @@ class LinearModel:
 
     def state_space(self):
         """python-control ``StateSpace`` with outputs [x_wheel, θ]."""
+        import control  # here, not at the top: the nodes linearize, and python-control takes seconds to import
+
         return control.ss(self.A, self.B, self.C, np.zeros((2, 1)))
 
 
@@ -60,9 +61,13 @@ def linearize(dynamics):
 
 def controllability_rank(model):
     """Rank of Cont = [B AB A²B A³B] (eq. 33)."""
+    import control
+
     return int(np.linalg.matrix_rank(control.ctrb(model.A, model.B)))
 
 
 def observability_rank(model):
     """Rank of O = [C; CA; CA²; CA³] (eq. 34)."""
+    import control
+
     return int(np.linalg.matrix_rank(control.obsv(model.A, model.C)))
