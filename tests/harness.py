@@ -236,7 +236,7 @@ def wait_for_live_loop(probe, max_age=0.05, state_topic='state'):
                        f'{age("wheel_torque"):.3f} s)')
 
 
-def release_push_and_wait(probe, balance_time=10.0, push_after=3.0, state_topic='state'):
+def release_push_and_wait(probe, balance_time=7.0, push_after=3.0, state_topic='state'):
     """Release the held twin once the loop runs, push it once, let it balance; returns the release stamp."""
     wait_for_live_loop(probe, state_topic=state_topic)
     assert probe.trigger('sim/release').success

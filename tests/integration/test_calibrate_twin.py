@@ -19,8 +19,11 @@ from balbot_analysis.calibrate import main as calibrate_main
 from balbot_model import params
 from harness import wait_until
 
-RECORD = 20.0  # s of held IMU samples: 4000 at 200 Hz
+RECORD = 20.0  # s of held IMU samples (the twin's time): 4000 at 200 Hz
 TILT = 3.0  # deg, the angle the twin is held at
+# The held twin runs 4x faster than the clock: its 20 s in 5 s, 800 samples a second to the recorder.
+# The statistics depend on the 4000 samples, not on the wall time they took.
+SPEED = 4.0
 ROBOT = params.load('mr_struggles_v1_1')
 
 
@@ -37,7 +40,8 @@ def test_calibrate_recovers_the_twins_imu_noise(nodes, probe, tmp_path):
     )
     sim = nodes(
         'balbot_sim.sim_node',
-        params={'hold_time': -1.0, 'seed': 11, 'initial_state': [0.0, math.radians(TILT), 0.0, 0.0]},
+        params={'hold_time': -1.0, 'seed': 11, 'initial_state': [0.0, math.radians(TILT), 0.0, 0.0],
+                'real_time_factor': SPEED},
     )
     probe.wait_for('imu/data_raw', 1, timeout=30)
 
@@ -45,7 +49,7 @@ def test_calibrate_recovers_the_twins_imu_noise(nodes, probe, tmp_path):
         received = probe.received('imu/data_raw')
         return stamp_ns(received[-1][1]) - stamp_ns(received[0][1]) > (RECORD + 1.0) * 1e9
 
-    wait_until(recorded_long_enough, RECORD + 30, f'{RECORD + 1.0} s of imu/data_raw')
+    wait_until(recorded_long_enough, RECORD / SPEED + 30, f'{RECORD + 1.0} s of imu/data_raw')
     sim.stop()
     assert recorder.stop(signal.SIGINT) == 0, recorder.output()
 

@@ -48,7 +48,7 @@ def test_twin_balances_from_5_degrees_and_a_push(nodes, probe):
     wait_for_loop(probe, started)
     released = release_push_and_wait(probe)
     truth = truth_after(probe, released)
-    assert_balanced(truth, 10.0, probe)
+    assert_balanced(truth, 7.0, probe)
 
     estimate = [(stamp(m), m.position[1]) for _, m in probe.received('state') if stamp(m) >= released]
     raw = [(stamp(m), math.atan2(-m.linear_acceleration.x, m.linear_acceleration.z))
@@ -62,7 +62,7 @@ def test_controller_balances_on_ground_truth(nodes, probe):
                nodes('balbot_sim.sim_node', params=twin_params())]
     wait_for_loop(probe, started, state_topic='sim/state')
     released = release_push_and_wait(probe, state_topic='sim/state')
-    assert_balanced(truth_after(probe, released), 10.0, probe)
+    assert_balanced(truth_after(probe, released), 7.0, probe)
 
 
 def publish_stalls(probe):

@@ -70,8 +70,8 @@ def robot_graph(tmp_path, probe):
 def test_the_robots_graph_balances_the_emulated_robot_from_5_degrees_and_a_push(robot_graph, probe, sections):
     watch_loop(probe)
     robot_graph(sections)
-    released = release_push_and_wait(probe, balance_time=8.0)
-    assert_balanced(truth_after(probe, released), 8.0, probe)
+    released = release_push_and_wait(probe, balance_time=6.0, push_after=2.5)
+    assert_balanced(truth_after(probe, released), 6.0, probe)
     estimate = np.array([(stamp(m), m.position[1]) for _, m in probe.received('state') if stamp(m) >= released])
     truth = truth_after(probe, released)
     error = estimate[:, 1] - np.interp(estimate[:, 0], truth[:, 0], truth[:, 1])

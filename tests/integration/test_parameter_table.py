@@ -58,7 +58,9 @@ def test_rclpy_own_parameters_are_left_out(tables):
     assert not [name for name in names if name.startswith('qos_overrides.')]
 
 
-def test_check_exits_1_with_a_diff_and_write_repairs_the_file(tables, tmp_path):
+def test_check_exits_1_with_a_diff_and_write_repairs_the_file(tables, tmp_path, monkeypatch):
+    """--check as a user runs it (its own process, the nodes started again); --write in this process, its
+    collection replaced by the module's (the same nodes, asked once): what it writes is what --check wants."""
     current = replace_tables(TABLES.read_text(), render([tables[node] for _, node in NODES]))
     row = next(line for line in current.splitlines() if line.startswith('| `fall_angle` |'))
     stale_row = '| `fall_angle` | double | `0.5` | stale | | no |'
@@ -73,6 +75,6 @@ def test_check_exits_1_with_a_diff_and_write_repairs_the_file(tables, tmp_path):
     assert checked.returncode == 1, checked.stderr
     assert f'-{stale_row}' in checked.stdout and f'+{row}' in checked.stdout, checked.stdout
     assert 'differs' in checked.stderr, checked.stderr
-    written = run('--write', str(stale))
-    assert written.returncode == 0, written.stderr
+    monkeypatch.setattr(parameter_table, 'collect', lambda params_file, timeout: [tables[n] for _, n in NODES])
+    assert parameter_table.main(['--write', str(stale)]) == 0
     assert stale.read_text() == current

@@ -11,7 +11,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from balbot_analysis.bag_io import read_bag, recover
 from balbot_node.client import wait_until
-from harness import wait_for_count, watch_diagnostics
+from harness import wait_for_count, wait_for_status, watch_diagnostics
 
 RECORDER = 'balbot_analysis.recorder_node'
 # Deeper than any burst a test sends: a writer's keep-last history would drop what a stalled recorder has not
@@ -91,7 +91,9 @@ def test_topics_that_appear_later_are_recorded_best_effort_too(nodes, probe, tmp
     output = tmp_path / 'bag'
     watch_diagnostics(probe)
     recorder = start_recorder(nodes, output, discovery_period=0.2)
-    time.sleep(2.0)  # the recorder has looked at the graph several times before joint_states exists
+    # Its first diagnostics come a second into its spin: by then it has looked at the graph five times, before
+    # joint_states exists.
+    wait_for_status(probe, 'recorder', lambda status: True, timeout=30.0, what='the recorder spinning')
     joints = probe.node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
     wait_until(lambda: joints.get_subscription_count() >= 1, 20.0, 'recorder subscribed to joint_states')
     for i in range(50):
