@@ -1,7 +1,8 @@
 """Test session isolation for DDS (REFERENCE §3), and the ``graph`` marker.
 
-Each pytest session gets its own ROS_DOMAIN_ID, and discovery stays on
-localhost, so parallel sessions on one machine never see each other's nodes.
+Each pytest session gets its own ROS_DOMAIN_ID (each xdist worker one of its
+own), and discovery stays on localhost, so parallel sessions on one machine
+never see each other's nodes.
 
 Every test that starts nodes as processes or talks DDS (it uses the
 ``nodes`` or ``probe`` fixture, or their module-scoped twins ``module_nodes``
@@ -13,6 +14,11 @@ graph"`` is the fast unit subset, which starts no DDS process.
 import os
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(10 + os.getpid() % 90))
+# Under pytest-xdist (./balbot test runs the unit tests on two workers) each worker inherits the session's
+# domain: some unit tests make rclpy nodes in-process, so each worker moves to a domain of its own.
+if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
+    _worker = int(os.environ['PYTEST_XDIST_WORKER'][2:])
+    os.environ['ROS_DOMAIN_ID'] = str(10 + (int(os.environ['ROS_DOMAIN_ID']) - 10 + 1 + _worker) % 90)
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('PYTHONUNBUFFERED', '1')
 
