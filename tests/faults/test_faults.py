@@ -250,6 +250,9 @@ def test_implausible_joint_states_are_rejected(loop, probe):
     ('kalman_node', 'max_sample_gap', -1.0),
     ('lqr_node', 'max_torque', math.inf),
     ('lqr_node', 'fall_angle', 100.0),
+    ('sim_node', 'push_force', 1e308),  # was accepted, and the next push crashed sim_node (issue 30)
+    ('sim_node', 'push_height', -1e308),
+    ('sim_node', 'push_duration', 0.0),
 ])
 def test_invalid_run_time_parameters_are_refused_with_a_reason(loop, probe, node, name, value):
     """These once returned successful=True, read back as the bad value, and were ignored (or disarmed safety)."""

@@ -39,6 +39,8 @@ def test_a_missing_or_malformed_params_file_is_one_line_and_exit_1(module, tmp_p
     ('balbot_controller.lqr_node', 'fall_angle:=100.0', 'fall_angle'),
     ('balbot_controller.lqr_node', 'max_torque:=inf', 'max_torque'),
     ('balbot_sim.sim_node', 'rate:=-1.0', 'rate'),
+    ('balbot_sim.sim_node', 'real_time_factor:=1e308', 'real_time_factor'),  # once looped for ever (issue 30)
+    ('balbot_sim.sim_node', 'push_force:=1e308', 'push_force'),
 ])
 def test_a_bad_parameter_is_one_line_and_exit_1(module, parameter, problem):
     result = start(module, '-p', parameter)

@@ -5,6 +5,7 @@ with the robot file and asked over their parameter services), shared by the test
 (``--check``/``--write``) is run as a user runs it.
 """
 
+import math
 import subprocess
 import sys
 
@@ -45,11 +46,13 @@ def test_the_documented_tables_are_what_the_running_nodes_describe(tables):
 
 
 @pytest.mark.parametrize('node', [node for _, node in NODES])
-def test_every_parameter_has_a_description_and_every_number_a_range(tables, node):
+def test_every_parameter_has_a_description_and_every_number_a_finite_range(tables, node):
     table = tables[node]
     assert table.parameters, f'{node} answered no parameters'
     assert not missing_descriptions(table), f'{node}: no description for {missing_descriptions(table)}'
     assert not missing_ranges(table), f'{node}: no FloatingPointRange/IntegerRange for {missing_ranges(table)}'
+    unbounded = [p.name for p in table.parameters if p.low is not None and not all(map(math.isfinite, (p.low, p.high)))]
+    assert not unbounded, f'{node}: a range without a physical bound for {unbounded} (issue 30)'
 
 
 def test_rclpy_own_parameters_are_left_out(tables):

@@ -38,7 +38,6 @@ does.
 """
 
 import importlib
-import math
 import time
 
 import rclpy
@@ -66,8 +65,8 @@ QUEUE_DEPTH = 1000
 class RecorderNode(Node):
     def __init__(self):
         super().__init__('recorder')
-        # All read at start-up. The periods' range is what check_period implies (> 0, finite): it
-        # still refuses 0 and inf.
+        # All read at start-up. The periods' ranges (10 ms to a minute) are finite and physical; check_period
+        # is the recorder core's own check of the same (> 0, finite).
         output = declare_parameter(self, 'output', '', "bag directory to create, which must not exist; '' is "
                                    'balbot_<date>-<time> in the working directory')
         storage = declare_parameter(self, 'storage', 'mcap', "bag storage: 'mcap' or 'sqlite3'")
@@ -75,10 +74,10 @@ class RecorderNode(Node):
                                    "topics to record, relative to the node's namespace (unless all_topics)")
         all_topics = declare_parameter(self, 'all_topics', False, 'record every topic instead of topics')
         discovery_period = check_period('discovery_period', declare_parameter(
-            self, 'discovery_period', 1.0, 'how often the graph is searched for new topics', 's', 0.0, math.inf))
+            self, 'discovery_period', 1.0, 'how often the graph is searched for new topics', 's', 0.01, 60.0))
         flush_period = check_period('flush_period', declare_parameter(
             self, 'flush_period', 1.0, 'how often the bag is flushed; a killed recorder loses at most this', 's',
-            0.0, math.inf))
+            0.01, 60.0))
         output = output or default_output_path()
         self.recording = Recording(
             output,

@@ -59,12 +59,12 @@ class EncoderNode(Node):
         free_wheel_acceleration = motor.stall_torque(robot.drive.battery_voltage) / free_wheel_inertia
         port = declare(self, 'port', '/dev/ttyACM0', 'serial device of the encoder board (or a udev symlink)')
         baud = declare(self, 'baud', DEFAULT_BAUD, 'baud rate [bit/s]', low=0, high=2**63 - 1)
-        self.rate = declare(self, 'rate', 100.0, 'poll and publish rate [Hz]', low=0.0, high=math.inf)
+        self.rate = declare(self, 'rate', 100.0, 'poll and publish rate [Hz]', low=1.0, high=1000.0)
         reply_timeout = declare(self, 'reply_timeout', 0.008, 'longest wait for a reply [s]; below 1/rate',
-                                low=0.0, high=math.inf)
+                                low=0.0001, high=1.0)
         counts_per_rev = declare(
             self, 'counts_per_wheel_rev', counts_per_rev, 'encoder counts per wheel turn [-] (512 x 9.1 by default)',
-            low=0.0, high=math.inf,
+            low=1.0, high=1e7,
         )
         left_sign = declare(self, 'left_sign', 1, '+1 or -1 so that forward rolling counts up (left wheel)',
                             low=-1, high=1)
@@ -75,8 +75,8 @@ class EncoderNode(Node):
             'max_wheel_speed',
             1.5 * no_load_speed,
             'fastest plausible wheel speed relative to the body [rad/s]; faster count changes are jumps',
-            low=0.0,
-            high=math.inf,
+            low=0.1,
+            high=1e4,
         )
         max_acceleration = declare(
             self,
@@ -84,17 +84,17 @@ class EncoderNode(Node):
             free_wheel_acceleration,
             'largest plausible change of the wheel speed [rad/s^2]; a reading beyond it is a jump '
             '(default: stall torque on a free wheel)',
-            low=0.0,
-            high=math.inf,
+            low=1.0,
+            high=1e7,
         )
         time_constant = declare(
             self, 'velocity_time_constant', 0.02, 'low-pass time constant of the rates [s]; 0 = raw', read_only=False,
-            low=0.0, high=math.inf,
+            low=0.0, high=10.0,
         )
         self.startup_delay = declare(self, 'startup_delay', 2.0, 'wait after opening the port [s] (Arduino reset)',
-                                     low=0.0, high=math.inf)
+                                     low=0.0, high=60.0)
         self.silence_timeout = declare(self, 'silence_timeout', 0.5, 'no valid reply for this long is an error [s]',
-                                       low=0.0, high=math.inf)
+                                       low=0.01, high=60.0)
 
         if not (math.isfinite(self.rate) and self.rate > 0.0):
             raise ConfigurationError(f'rate must be > 0 Hz, got {self.rate}')

@@ -81,11 +81,11 @@ class ImuNode(Node):
         self.frame_id = declare(self, 'frame_id', 'imu_link', 'frame of the published vectors', read_only=False)
         self.gyro_variance = declare(
             self, 'angular_velocity_variance', gyro_variance, 'per-axis gyro variance [(rad/s)^2]', read_only=False,
-            low=0.0, high=math.inf,
+            low=0.0, high=1.0,
         )
         self.accel_variance = declare(
             self, 'linear_acceleration_variance', accel_variance, 'per-axis accel variance [(m/s^2)^2]',
-            read_only=False, low=0.0, high=math.inf,
+            read_only=False, low=0.0, high=100.0,
         )
         calibration_samples = declare(
             self, 'calibration_samples', 0, 'start-up gyro samples to average; 0 = off (kalman_node calibrates)',
@@ -97,10 +97,10 @@ class ImuNode(Node):
             10.0 * robot.sensors.gyro_noise_std,
             'largest gyro standard deviation of a still robot during calibration [rad/s]',
             low=0.0,
-            high=math.inf,
+            high=1.0,
         )
         self.io_error_timeout = declare(self, 'io_error_timeout', 0.5, 'failing reads before an error and re-setup [s]',
-                                        low=0.0, high=math.inf)
+                                        low=0.01, high=60.0)
         self.max_read_time = declare(self, 'max_read_time', 0.003, 'a burst read taking longer is dropped as '
                                      'late_read: its stamp would be off by more [s]', low=0.0001, high=1.0)
         self.bus_socket = declare(self, 'bus_socket', '', "Unix socket of an emulated I2C bus to use instead of "

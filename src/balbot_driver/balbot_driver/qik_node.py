@@ -104,17 +104,17 @@ class QikNode(Node):
                                  low=qp.serial_timeout_seconds(1), high=qp.serial_timeout_seconds(0x7F))
         battery_voltage = declare(
             self, 'battery_voltage', robot.drive.battery_voltage, 'motor supply voltage [V]', read_only=False,
-            low=0.0, high=math.inf,  # the supply range stays the run-time check's, whose reason names it
+            low=0.0, high=100.0,  # beyond any battery: the supply range stays the run-time check's, which names it
         )
         cmd_timeout = declare(self, 'cmd_timeout', 0.05, 'wheel_torque older than this brakes [s]', read_only=False,
                               low=0.0, high=1.0)
         speed_timeout = declare(self, 'speed_timeout', 0.1, 'joint_states older than this: no feedforward [s]',
-                                low=0.0, high=math.inf)
+                                low=0.001, high=10.0)
         self.feedforward = declare(self, 'back_emf_feedforward', True, 'add the back-EMF of the joint_states rate')
         self.error_poll_period = declare(self, 'error_poll_period', 1.0, 'period of error byte queries [s]',
-                                         low=0.0, high=math.inf)
+                                         low=0.01, high=60.0)
         reply_timeout = declare(self, 'reply_timeout', 0.1, 'longest wait for a Qik reply [s]',
-                                low=0.0, high=math.inf)
+                                low=0.001, high=1.0)
 
         self._validate(baud, left_motor, (left_sign, right_sign), serial_timeout, battery_voltage, cmd_timeout)
         for name, value in (

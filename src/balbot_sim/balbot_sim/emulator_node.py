@@ -40,8 +40,8 @@ from balbot_node.parameters import INT64_MAX, declare_parameter
 from balbot_node.qos import SENSOR_DATA
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
+from balbot_sim.push_parameters import configured_push, declare_push_parameters
 from balbot_sim.robot_emulator import DevicePaths, EmulatorBusyError, Lines, RobotEmulator, Wiring
-from balbot_sim.twin import Push
 
 HELD = 'held at the initial state'
 FALLEN = 'fallen: body on the ground'
@@ -69,11 +69,7 @@ class EmulatorNode(Node):
                             'from the start', 's', -1.0, 3600.0)
         ground_angle = declare('ground_contact_angle', math.pi / 2, '|theta| at which the body lies on the ground',
                                'rad', 0.1, math.pi / 2)
-        declare('push_force', 0.0, 'horizontal force of a push (sim/push), + forward', 'N', -10.0, 10.0,
-                read_only=False)
-        declare('push_duration', 0.1, 'how long a push lasts', 's', 0.001, 5.0, read_only=False)
-        declare('push_height', 0.1, 'where a push acts, above the axle along the body', 'm', -0.5, 0.5,
-                read_only=False)
+        declare_push_parameters(self)
         paths = DevicePaths(
             qik=declare('qik_port', '/tmp/balbot_emulator/qik', "the Qik's pty (a symlink), qik_node's port"),
             encoders=declare('encoder_port', '/tmp/balbot_emulator/encoders',
@@ -149,7 +145,7 @@ class EmulatorNode(Node):
         return response
 
     def on_push(self, request, response):
-        push = Push(*(self.get_parameter(name).value for name in ('push_force', 'push_duration', 'push_height')))
+        push = configured_push(self)
         self.emulator.push(push)
         response.success, response.message = True, f'pushing {push.force} N for {push.duration} s at {push.height} m'
         return response

@@ -58,8 +58,9 @@ from balbot_node.parameters import INT64_MAX, declare_parameter
 from balbot_node.qos import SENSOR_DATA
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
+from balbot_sim.push_parameters import configured_push, declare_push_parameters
 from balbot_sim.sensors import EncoderModel, ImuModel
-from balbot_sim.twin import Push, Twin
+from balbot_sim.twin import Twin
 
 HELD = 'held at the initial state'
 MAX_CATCH_UP = 0.1  # s of simulated time per callback before we declare an overrun
@@ -78,10 +79,9 @@ REMEMBERED_SAMPLES = 100  # own sample stamps a command may answer (0.5 s at 200
 class SimNode(Node):
     def __init__(self):
         super().__init__('sim_node')
-        # Ranges are the bounds check_parameters implies (inf where it sets none); it still checks what a
-        # range cannot: 0 < rate <= physics_rate, finiteness, a tilt short of the ground. push_* are read
-        # at each push, so they stay writable; everything else is read at start-up only.
-        inf = math.inf
+        # Every number has a finite, physical range (rclpy refuses a value outside it, at start-up and at run
+        # time); check_parameters checks what a range cannot: rate <= physics_rate, a tilt short of the ground.
+        # push_* are read at each push, so they stay writable; everything else is read at start-up only.
 
         def declare(name, default, description, unit='', low=None, high=None, read_only=True):
             return declare_parameter(self, name, default, description, unit, low, high, read_only)
@@ -89,28 +89,25 @@ class SimNode(Node):
         robot = params.load(declare('parameter_set', 'mr_struggles_v1_1',
                                     'shipped parameter set name or path to a parameter YAML'))
         self.rate = declare('rate', 1.0 / robot.controller.control_period,
-                            'sensor sample and publish rate; 0 < rate <= physics_rate', 'Hz', 0.0, inf)
+                            'sensor sample and publish rate; rate <= physics_rate', 'Hz', 1.0, 10_000.0)
         physics_rate = declare('physics_rate', 1000.0, 'integration rate of the twin (step 1/physics_rate)', 'Hz',
-                               0.0, inf)
-        self.real_time_factor = declare('real_time_factor', 1.0, 'simulated seconds per wall-clock second; > 0',
-                                        '-', 0.0, inf)
+                               100.0, 100_000.0)
+        # Up to 100x: beyond, a step no longer advances a float's simulated time (1e308 once looped for ever).
+        self.real_time_factor = declare('real_time_factor', 1.0, 'simulated seconds per wall-clock second',
+                                        '-', 0.01, 100.0)
         initial_state = declare('initial_state', [0.0, math.radians(5.0), 0.0, 0.0],
                                 'state the twin starts and is reset to, held: [phi, theta, phi_dot, theta_dot]',
                                 'rad, rad, rad/s, rad/s')
         seed = declare('seed', 0, 'seed of the sensor noise', '-', 0, INT64_MAX)
         self.hold_time = declare('hold_time', -1.0, 'let go this long after the start of a run; < 0 held until '
-                                 'sim/release, 0 free from the start', 's', -inf, inf)
+                                 'sim/release, 0 free from the start', 's', -1.0, 3600.0)
         self.command_timeout = declare('command_timeout', 0.05, 'a wheel_torque older than this is dropped for '
-                                       'zero torque; > 0', 's', 0.0, inf)
-        declare('push_force', 0.0, 'horizontal force of a push (sim/push, push_time), + forward', 'N', -inf, inf,
-                read_only=False)
-        declare('push_duration', 0.1, 'how long a push lasts; > 0', 's', 0.0, inf, read_only=False)
-        declare('push_height', 0.1, 'where a push acts, above the axle along the body', 'm', -inf, inf,
-                read_only=False)
+                                       'zero torque', 's', 0.001, 1.0)
+        declare_push_parameters(self)
         self.push_time = declare('push_time', -1.0, 'push once at this time of a run (twin clock); < 0 never', 's',
-                                 -inf, inf)
+                                 -1.0, 3600.0)
         ground_angle = declare('ground_contact_angle', math.pi / 2, '|theta| at which the body lies on the ground',
-                               'rad', 0.0, inf)
+                               'rad', 0.1, math.pi / 2)
         self.frame_id = declare('frame_id', 'imu_link', 'frame_id of the imu/data_raw messages')
         self.check_parameters(physics_rate, initial_state, ground_angle)
 
@@ -225,11 +222,7 @@ class SimNode(Node):
             self.twin.start_push(self.configured_push())
 
     def configured_push(self):
-        return Push(
-            force=self.get_parameter('push_force').value,
-            duration=self.get_parameter('push_duration').value,
-            height=self.get_parameter('push_height').value,
-        )
+        return configured_push(self)
 
     def command_is_fresh(self, now):
         """Whether the last command is within ``command_timeout`` of clock ``now`` [ns]."""
