@@ -1,4 +1,4 @@
-"""Do the loop's writers stop while a reader joins their topics? (the readiness contract's link 4)
+"""Do the loop's writers stop while a reader joins their topics? (the readiness contract's link 5)
 
     ./balbot run python bench/bench_join.py [--graph main_job|balbot] [--rate 1000] [--starts 6]
                                             [--seconds 8] [--out bench/results/join.json]

@@ -299,7 +299,10 @@ def start_twin(rate, realtime='on', **_):
     sim = {'rate': float(rate), 'physics_rate': float(max(1000, rate)),
            'initial_state': [0.0, math.radians(2.0), 0.0, 0.0], **scheduling('sim_node')}
     return {'sim_node': NodeProcess('balbot_sim.sim_node', params=sim, params_file=PARAMS_FILE),
-            'kalman_node': NodeProcess('balbot_estimator.kalman_node', params=scheduling('kalman_node'),
+            # The estimator rejects samples closer than half the robot's 5 ms period (balbot_model.topic_writers):
+            # at a faster sensor rate, half that rate's period.
+            'kalman_node': NodeProcess('balbot_estimator.kalman_node',
+                                       params={'min_sample_spacing': 0.5 / rate, **scheduling('kalman_node')},
                                        params_file=PARAMS_FILE),
             'lqr_node': NodeProcess('balbot_controller.lqr_node', params={'autostart': True, **scheduling('lqr_node')},
                                     params_file=PARAMS_FILE)}

@@ -37,6 +37,7 @@ import pytest
 from sensor_msgs.msg import Imu, JointState
 
 from balbot_model import interface, params
+from balbot_model.topic_writers import KEY_WRITERS
 from balbot_node.client import GraphClient
 from balbot_node.qos import SENSOR_DATA
 from harness import (
@@ -179,6 +180,104 @@ def publish_for(publisher, make, seconds, rate=200.0):
     return k
 
 
+def leave(probe, *publishers):
+    """Destroy a test's publishers and wait until kalman_node lists sim_node alone as the writer of each
+    sensor topic again: a second writer keeps the loop from arming (balbot_model.topic_writers)."""
+    for publisher in publishers:
+        probe.node.destroy_publisher(publisher)
+    sensors = [f'{KEY_WRITERS}/{topic}' for topic in (interface.TOPIC_IMU_RAW, interface.TOPIC_JOINT_STATES)]
+    wait_for_status(probe, 'kalman_node', lambda s: all(values(s).get(key) == '/sim_node' for key in sensors),
+                    what='kalman_node listing /sim_node alone as the writer of its inputs')
+
+
+def controller_statuses(probe, count):
+    """The newest ``count`` statuses lqr_node published (two lqr_nodes publish under one name)."""
+    found = [status for _, message in probe.received('diagnostics') for status in message.status
+             if status.hardware_id == interface.HARDWARE_CONTROLLER]
+    return found[-count:] if len(found) >= count else []
+
+
+def test_a_second_lqr_node_of_the_same_name_is_named_and_arming_is_refused(loop, probe, nodes):
+    """A second lqr_node started by mistake in another terminal: no warning, and the twin fell 3 s later
+    (while disarmed it answered every state with a zero); enable said "armed"."""
+    second = nodes('balbot_controller.lqr_node')  # disarmed, as a second terminal would start it
+    both = '/lqr_node /lqr_node'
+    wait_for_status(probe, 'sim_node', lambda s: level(s) == 2 and '/lqr_node x2' in s.message,
+                    what='sim_node naming two /lqr_node writers of wheel_torque in an ERROR')
+    # Both controllers have seen each other (three statuses in a row from either list both) before enable.
+    wait_until(lambda: (lambda found: found and all(values(s).get(f'{KEY_WRITERS}/wheel_torque') == both
+                                                     for s in found))(controller_statuses(probe, 3)),
+               15.0, 'both lqr_nodes listing two writers of wheel_torque')
+    refused = probe.set_bool(interface.SERVICE_ENABLE, True)
+    assert not refused.success and '/wheel_torque has 2 writers (/lqr_node x2)' in refused.message, refused
+    loop.assert_survived()  # the second one is disarmed, so silent: it halves no gain
+    assert second.stop() == 0
+    wait_for_status(probe, 'sim_node', lambda s: values(s).get(f'{KEY_WRITERS}/wheel_torque') == '/lqr_node',
+                    what='sim_node listing one /lqr_node again')
+
+
+def test_a_second_sim_node_is_named_and_the_loop_is_not_ready(loop, probe, nodes):
+    """A second sim_node: kalman_node counted 855 wheels_angle_jump, the twin fell, and op status said
+    "loop: ready". Now kalman_node names it and the readiness contract refuses; the loop is not expected to
+    survive two robots' samples, so the graph is spent."""
+    from balbot_node.readiness import LoopReadiness, ReadinessMonitor
+
+    loop.spent = True
+    monitor = ReadinessMonitor(probe, readiness=LoopReadiness())
+    second = nodes('balbot_sim.sim_node')
+    try:
+        wait_for_status(probe, 'kalman_node', lambda s: level(s) == 2 and '/sim_node x2' in s.message,
+                        what='kalman_node naming two /sim_node writers in an ERROR')
+        wait_until(lambda: 'writers (/sim_node x2)' in (monitor.readiness.missing() or ''), 15.0,
+                   lambda: f'the readiness contract naming the second writer; it says {monitor.readiness.missing()}')
+    finally:
+        monitor.close()
+    assert second.stop() == 0
+
+
+def test_a_flood_of_plausible_imu_samples_is_named_and_mostly_rejected(loop, probe):
+    """imu/data_raw flooded at 5.7 kHz with plausible samples: 793 of 28 650 counted, nothing named a
+    second writer, and the twin fell. The flood cannot be told from the sensor sample by sample, so the
+    graph is spent; what is asserted is that it is named and kept to one sample in each half period."""
+    loop.spent = True
+    imu = probe.node.create_publisher(Imu, interface.TOPIC_IMU_RAW, SENSOR_DATA)
+    wait_until(lambda: imu.get_subscription_count() > 0, 15.0, 'kalman_node subscribed to imu/data_raw')
+    probe_name = probe.node.get_fully_qualified_name()
+    wait_for_status(probe, 'kalman_node', lambda s: level(s) == 2 and probe_name in s.message,
+                    what=f'kalman_node naming {probe_name} a second writer of imu/data_raw')
+
+    def plausible(k):
+        message = Imu()
+        message.header.stamp = probe.node.get_clock().now().to_msg()
+        message.linear_acceleration.z = 9.81
+        return message
+
+    sent = publish_for(imu, plausible, 2.0, rate=5000.0)
+    rejected = loop.counted('kalman_node', 'imu_too_frequent', at_least=sent // 2)
+    probe.node.destroy_publisher(imu)
+    print(f'imu flood: {sent} sent, {rejected} rejected as too frequent')
+
+
+def test_an_oversize_torque_is_rejected_undecoded_and_the_twin_balances_on(loop, rogue):
+    """A wheel_torque of 1e5 entries at 20 Hz: sim/state gaps of 385 and 622 ms, and the twin fell, 2 of 2."""
+    torque = rogue.node.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
+    wait_until(lambda: torque.get_subscription_count() > 0, 15.0, 'sim_node subscribed to wheel_torque')
+    huge = JointState(name=['wheel'] * 100_000, effort=[0.0] * 100_000)
+    huge.header.frame_id = INJECTED
+    since = twin_time(loop.probe)
+    sent = publish_for(torque, lambda k: huge, 3.0, rate=20.0)
+    rejected = loop.counted('sim_node', 'torque_oversize', at_least=sent // 2)
+    rogue.node.destroy_publisher(torque)
+    loop.assert_survived()
+    # Reported, not asserted (timing is no pass/fail criterion here): the twin's own view of the flood.
+    stamps = [stamp(m) for _, m in loop.probe.received(interface.TOPIC_SIM_STATE) if stamp(m) >= since]
+    longest = max(b - a for a, b in zip(stamps, stamps[1:], strict=False))
+    missed = int(values(latest_status(loop.probe, 'sim_node')).get('samples_missed', 0)) - int(
+        loop.baseline['sim_node'].get('samples_missed', 0))
+    print(f'oversize torques: {sent} sent, {rejected} rejected undecoded; longest sim/state gap seen by the '
+          f'probe {longest * 1e3:.1f} ms, samples sim_node missed {missed}')
+
+
 def test_huge_finite_torques_are_rejected_and_the_twin_survives(loop, rogue):
     """±1.7e308 N·m once overflowed the actuator lag to NaN and crashed sim_node; 1e6 N·m went uncounted."""
     torque = rogue.node.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
@@ -225,6 +324,7 @@ def test_a_future_stamped_sample_does_not_lock_the_estimator_out(loop, probe):
     wheels.publish(future_wheels)
     loop.counted('kalman_node', 'imu_stamp_future')
     loop.counted('kalman_node', 'wheels_stamp_future')
+    leave(probe, imu, wheels)
     loop.assert_survived()
 
 
@@ -240,6 +340,7 @@ def test_implausible_joint_states_are_rejected(loop, probe):
 
     publish_for(wheels, absurd, 0.5, rate=100.0)
     loop.counted('kalman_node', 'wheels_absurd_rate')
+    leave(probe, wheels)
     loop.assert_survived()
     assert all(abs(m.position[0]) < 100.0 for _, m in probe.received(interface.TOPIC_STATE)), 'φ took a jump'
 

@@ -203,3 +203,107 @@ def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):
     wait_until(lambda: torques()[-1] == [0.0, 0.0], 10.0,
                lambda: f'a zero torque as the last after the stop; the last was {torques()[-1]}')
     assert torques()[-2] != [0.0, 0.0]  # the zero came from shutdown, not from a stale state
+
+
+def test_lqr_node_disarmed_is_silent_and_arms_only_when_safe(nodes, probe):
+    """Disarmed, a second lqr_node once answered every state with a zero and halved the armed one's gain;
+    enable once armed a fallen robot and a loop with two writers."""
+    from balbot_model import interface
+    from balbot_node.client import GraphClient
+
+    controller = nodes('balbot_controller.lqr_node')  # disarmed: no autostart
+    probe.subscribe('diagnostics', DiagnosticArray, qos=10)
+    probe.subscribe('wheel_torque', JointState)
+    state = probe.node.create_publisher(JointState, 'state', qos_profile_sensor_data)
+    wait_until(lambda: state.get_subscription_count() > 0, 30.0, 'lqr_node subscribed to state')
+    pitch = [math.radians(2.0)]
+    publishing = threading.Event()
+    publishing.set()
+
+    def keep_publishing():
+        message = JointState(name=['wheel', 'pitch'], position=[0.0, 0.0], velocity=[0.0, 0.0])
+        while publishing.is_set():
+            message.position[1] = pitch[0]
+            message.header.stamp = probe.node.get_clock().now().to_msg()
+            state.publish(message)
+            time.sleep(0.005)
+
+    def states_seen():
+        return int(latest_values(probe, 'balbot_controller').get('states', 0))
+
+    def until_more_states(count=50):
+        target = states_seen() + count
+        wait_until(lambda: states_seen() >= target, 20.0, f'lqr_node reporting {target} states received')
+
+    def torques():
+        return [list(m.effort) for _, m in probe.received('wheel_torque')]
+
+    publisher = threading.Thread(target=keep_publishing)
+    publisher.start()
+    rogue = None
+    try:
+        until_more_states()
+        assert torques() == [], 'a disarmed lqr_node published torques'
+
+        pitch[0] = 1.0  # lying on the ground, beyond the 45 deg fall angle
+        until_more_states()
+        refused = probe.set_bool(interface.SERVICE_ENABLE, True)
+        assert not refused.success and refused.message.startswith('fallen: |theta| = 1.000 rad > fall_angle')
+        assert 'hold it upright first' in refused.message
+
+        pitch[0] = math.radians(2.0)  # held upright again
+        until_more_states()
+        assert probe.set_bool(interface.SERVICE_ENABLE, True).success
+        wait_until(lambda: any(t[0] != 0.0 for t in torques()), 15.0, 'torques once armed')
+
+        rogue = GraphClient('rogue')
+        rogue.node.create_publisher(JointState, 'state', qos_profile_sensor_data)
+        wait_until(lambda: '/rogue' in latest_values(probe, 'balbot_controller').get('writers/state', ''), 15.0,
+                   'lqr_node listing /rogue among the writers of state')
+        assert probe.set_bool(interface.SERVICE_ENABLE, False).success
+        refused = probe.set_bool(interface.SERVICE_ENABLE, True)
+        assert not refused.success and '/state has 2 writers' in refused.message and '/rogue' in refused.message
+        until_more_states()
+        received = torques()
+        last_armed = max(k for k, torque in enumerate(received) if torque[0] != 0.0)  # 2 deg: never a zero
+        assert received[last_armed + 1:] == [[0.0, 0.0]], 'not exactly one zero after disarming'
+    finally:
+        publishing.clear()
+        publisher.join()
+        if rogue is not None:
+            rogue.close()
+    assert controller.alive()
+
+
+def test_kalman_node_names_an_input_that_stops(nodes, probe):
+    """imu/data_raw stops while joint_states go on: before, only lqr_node's "no state" said anything."""
+    estimator = nodes('balbot_estimator.kalman_node', params={'calibration_samples': 0})
+    probe.subscribe('diagnostics', DiagnosticArray, qos=10)
+    imu = probe.node.create_publisher(Imu, 'imu/data_raw', qos_profile_sensor_data)
+    wheels = probe.node.create_publisher(JointState, 'joint_states', qos_profile_sensor_data)
+    wait_until(lambda: imu.get_subscription_count() > 0 and wheels.get_subscription_count() > 0, 15.0,
+               'kalman_node subscribed to imu/data_raw and joint_states')
+
+    def estimator_message():
+        for _, array in reversed(probe.received('diagnostics')):
+            for status in array.status:
+                if status.hardware_id == 'balbot_estimator':
+                    return status.message
+        return ''
+
+    start = probe.node.get_clock().now().nanoseconds * 1e-9
+    for k in range(100):  # 0.5 s of both
+        wheels.publish(wheels_message(start + k * 0.005))
+        imu.publish(imu_message(start + k * 0.005))
+        time.sleep(0.004)
+    stopped = time.monotonic()
+    for k in range(100, 400):  # the IMU has stopped; the encoders go on
+        wheels.publish(wheels_message(start + k * 0.005))
+        time.sleep(0.004)
+        if 'no imu/data_raw for' in estimator_message():
+            break
+    wait_until(lambda: 'no imu/data_raw for' in estimator_message(), 15.0,
+               lambda: f'kalman_node naming the silent imu/data_raw; it says {estimator_message()!r}')
+    print(f'named {time.monotonic() - stopped:.2f} s after the IMU stopped (max_sample_gap 0.25 s)')
+    assert 'joint_states' not in estimator_message()
+    assert estimator.output().count('no imu/data_raw for') == 1, estimator.output()

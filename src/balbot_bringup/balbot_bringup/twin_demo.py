@@ -105,7 +105,7 @@ def run_twin(arguments):
             print(f'[twin] {", ".join(launch.left_out)}: not installed (no pip wheel), running without them',
                   flush=True)
         nodes = launch.start()
-        # Released only once the recorder records every topic: balbot_node.readiness, link 4. On the robot's
+        # Released only once the recorder records every topic: balbot_node.readiness, link 5. On the robot's
         # graph lqr_node starts disarmed, and is armed below, as one arms the robot once the rest is ready.
         recorded = [client.resolve(topic) for topic in BALBOT_TOPICS]
         readiness = LoopReadiness(wheels=interface.HARDWARE_DRIVE, recorded=recorded, armed=False) \
@@ -115,7 +115,11 @@ def run_twin(arguments):
         # The twin's lqr_node is armed already (autostart); enabling again restarts its latency figures (and,
         # on the robot's graph, qik_node's restart at the first torque after the disarmed zeros), so that the
         # summary describes the free run, not the start-up seconds while the robot was held.
-        client.set_bool(interface.SERVICE_ENABLE, True)
+        armed = client.set_bool(interface.SERVICE_ENABLE, True)
+        if not armed.success:
+            raise RuntimeError(f'lqr_node refused to arm: {armed.message}')
+        readiness.armed = True  # a disarmed controller is silent: its answers are proved now
+        monitor.wait(STARTUP_TIMEOUT, nodes)
         monitor.wait_live()  # let go while the loop runs, not inside a stall of the host
         monitor.close()
         print(f'[twin] {client.trigger(interface.SERVICE_SIM_RELEASE).message}', flush=True)

@@ -13,8 +13,17 @@ Safety:
 
 - the controller starts disarmed unless ``autostart`` is true; the
   ``enable`` service (std_srvs/SetBool) arms and disarms it, and arming
-  clears a fall latch;
+  clears a fall latch. Arming is refused, with the reason, while the last
+  state is fallen (|θ| > ``fall_angle``: hold it upright first) and while a
+  loop topic has more than one writer (:mod:`balbot_model.topic_writers`;
+  this node also watches the writers of ``state`` and of its own
+  ``wheel_torque``);
 - |θ| > ``fall_angle`` disarms it and latches until re-enabled;
+- disarmed, it is silent: one zero torque when it disarms (on ``enable``
+  false, or answering the state that showed the fall), then nothing. A
+  second lqr_node started by mistake once answered every state with a zero,
+  halving the gain of the armed one; the wheel nodes' own command timeouts
+  stop the motors of a silent controller;
 - a gap in ``state`` is bridged (:mod:`balbot_controller.watchdog`): the
   last torque is held for ``state_timeout``, ramped to zero over
   ``ramp_time``, then zero; while the gap lasts, the torque is re-sent every
@@ -60,6 +69,7 @@ from balbot_node.parameters import declare_parameter
 from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
+from balbot_node.writer_watch import WriterWatch, loop_writer_faults
 
 default_max_torque = stall_limited_torque  # the max_torque default and upper bound [N·m]
 LATE_FACTOR = 1.5  # a state later than this many periods starts the bridge's outputs
@@ -104,6 +114,7 @@ class LqrNode(Node):
         self.health = Health()
         declare_realtime(self, self.health)
         self.latency = LatencyHistogram()
+        self.states = 0  # finite states received, answered or not (disarmed, it answers none)
         self.outputs = 0
         self.saturated = 0
         self.state_gaps = 0
@@ -111,6 +122,7 @@ class LqrNode(Node):
         self.publish_stalls = 0
         self.longest_publish = 0.0  # of the stalled publishes [s]
         self.in_gap = False  # the watchdog is bridging a gap in state
+        self.last_theta = None  # θ of the last finite state [rad]: arming is refused while it is fallen
         # Built once; an output writes its stamp and efforts into the bytes (balbot_node.cdr_output)
         self.torque_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), effort=[0.0, 0.0]),
                                       [*STAMP_FIELDS, 'effort'])
@@ -118,9 +130,10 @@ class LqrNode(Node):
 
         self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
         create_cdr_subscription(self, JointState, interface.TOPIC_STATE, self.on_state, SENSOR_STREAM,
-                                lambda error: self.health.reject('state_undecodable'))
+                                lambda reason: self.health.reject(f'state_{reason}'))
         self.create_service(SetBool, interface.SERVICE_ENABLE, self.on_enable)
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.writers = WriterWatch(self, self.health, [interface.TOPIC_STATE, interface.TOPIC_WHEEL_TORQUE])
         # Restarted by every state, so it fires only when a state is LATE_FACTOR periods late, never on time;
         # during a gap, every period. (A shorter first period fired once between every two states.)
         self.late_period_ns = round(LATE_FACTOR * self.period * 1e9)
@@ -144,6 +157,10 @@ class LqrNode(Node):
         if output.reason == 'state_not_finite':
             self.health.reject('state_not_finite')
             return  # not an answer: the bridge goes on from the last good state
+        self.last_theta = state[1]
+        self.states += 1
+        if not self.controller.armed and not (self.controller.fallen and not was_fallen):
+            return  # disarmed: silent (the fall's own state still gets its zero, below)
         self.publish_torque(output.torque, message.header.stamp)  # first: the wheels wait for it, not the books
         now = self.now()
         self.bridge.feed(now, output.torque)
@@ -175,6 +192,8 @@ class LqrNode(Node):
     def on_watchdog(self):
         """Bridge a gap in ``state``: re-send the held, ramped or zero torque once per period."""
         now = self.now()
+        if not self.controller.armed:
+            return  # disarmed: silent; its one zero went out as it disarmed
         if self.bridge.last_fed is not None and self.bridge.age(now) < self.period:
             return  # a state came in while this call was queued: no gap
         if not self.in_gap:  # the gap begins: one output now, then one every period
@@ -188,6 +207,11 @@ class LqrNode(Node):
 
     def on_enable(self, request, response):
         if request.data:
+            refusal = self.arming_refusal()
+            if refusal is not None:
+                self.get_logger().warning(f'enable refused: {refusal}')
+                response.success, response.message = False, refusal
+                return response
             self.controller.arm()
             self.latency = LatencyHistogram()  # the figures describe the run that arming starts
             response.message = 'armed'
@@ -197,6 +221,15 @@ class LqrNode(Node):
             response.message = 'disarmed'
         response.success = True
         return response
+
+    def arming_refusal(self):
+        """Why arming now would be unsafe, or None: the robot lies fallen, or a loop topic has two writers."""
+        fall_angle = self.controller.fall_angle
+        if self.last_theta is not None and abs(self.last_theta) > fall_angle:
+            return (f'fallen: |theta| = {abs(self.last_theta):.3f} rad > fall_angle {fall_angle:.3f} rad; '
+                    'hold it upright first')
+        faults = loop_writer_faults(self)
+        return '; '.join(faults) if faults else None
 
     def on_set_parameters(self, parameters):
         """Redesign K for new weights; apply new limits. Ranges and read-only are rclpy's checks."""
@@ -226,13 +259,14 @@ class LqrNode(Node):
         now = self.now()
         if self.controller.fallen:
             self.health.set_fault('fallen: disarmed until enable', ERROR)
-        elif self.bridge.last_fed is not None and self.bridge.gone(now):
+        elif self.controller.armed and self.bridge.last_fed is not None and self.bridge.gone(now):
             self.health.set_fault(f'no state for {self.bridge.age(now):.1f} s: zero torque', ERROR)
         elif self.health.fault is not None:
             self.health.clear_fault()
         self.health.record(interface.KEY_ARMED, self.controller.armed)
         self.health.record(interface.KEY_FALLEN, self.controller.fallen)
         self.health.record('gain', np.round(self.controller.gain, 4).tolist())
+        self.health.record('states', self.states)
         self.health.record('outputs', self.outputs)
         self.health.record('saturated_share', self.saturated / self.outputs if self.outputs else 0.0)
         self.health.record('state_gaps', self.state_gaps)

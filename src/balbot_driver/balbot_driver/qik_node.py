@@ -19,7 +19,8 @@ command stamped no later than the one before is dropped (``out_of_order_stamp``,
 ``duplicate_stamp``), answers to states and lqr_node's bridged outputs each in
 their own order: the two carry stamps of two clocks. Bytes
 that are no JointState, on any input, are counted (``torque_undecodable``,
-``joint_states_undecodable``, ``state_undecodable``) and do not brake. While a
+``joint_states_undecodable``, ``state_undecodable``; longer than any such message:
+``..._oversize``, undecoded) and do not brake. While a
 node other than ``controller_node`` publishes ``wheel_torque``, only
 commands answering one of the last ``state`` messages (their stamp, as
 lqr_node's torques carry it) are used (:mod:`balbot_model.command_source`).
@@ -166,12 +167,11 @@ class QikNode(Node):
         self.motors_driven = False
         # Bytes decoded by rosbags (balbot_node.cdr_input), so that bytes which are no message are counted.
         # Not a reason to brake: a serialized publisher is not the controller, so it can't stop the wheels.
-        for topic, callback, reason in ((interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque, 'torque_undecodable'),
-                                        (interface.TOPIC_JOINT_STATES, self.on_joint_states,
-                                         'joint_states_undecodable'),
-                                        (interface.TOPIC_STATE, self.on_state, 'state_undecodable')):
+        for topic, callback, stream in ((interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque, 'torque'),
+                                        (interface.TOPIC_JOINT_STATES, self.on_joint_states, 'joint_states'),
+                                        (interface.TOPIC_STATE, self.on_state, 'state')):
             create_cdr_subscription(self, JointState, topic, callback, SENSOR_DATA,
-                                    lambda error, reason=reason: self.health.reject(reason))
+                                    lambda reason, stream=stream: self.health.reject(f'{stream}_{reason}'))
         self.health.record('port', port)
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: Qik 2s9v1',
                                                 interface.HARDWARE_DRIVE, lambda: self.latency.record(self.health))

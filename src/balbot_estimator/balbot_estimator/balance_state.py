@@ -26,7 +26,12 @@ became the newest stamp, and every real sample after it was "out of order"
 for good. A stream whose samples all arrive out of order for
 ``resync_after`` seconds (a source restarted with an earlier clock) is
 re-synchronised: its last stamp is forgotten and counted
-(``stream_resyncs``), so it never stays mute.
+(``stream_resyncs``), so it never stays mute. A sample stamped closer to the
+stream's last one than ``min_sample_spacing`` is rejected
+(``<stream>_too_frequent``): no sensor of the loop produces samples that
+close, and a flood of plausible samples from a second writer (5.7 kHz once
+toppled the twin with 97 % of them taken) then gets at most one sample in
+per spacing into the filter.
 
 Wheels: a rate beyond ``max_wheel_rate`` (the drive's no-load speed with a
 margin) and an angle step larger than that rate allows since the last
@@ -100,11 +105,13 @@ class BalanceStateEstimator:
         at another speed).
     :param resync_after: a stream rejected as out of order this long is re-synchronised [s].
     :param max_wheel_rate: largest plausible |wheel rate| [rad/s]; inf never.
+    :param min_sample_spacing: a sample stamped closer than this to its stream's last one is rejected [s];
+        0 never.
     """
 
     def __init__(self, kalman, axes, health, calibration_samples=100, gyro_bias=0.0, max_sample_gap=0.25,
                  wheel_timeout=0.1, wheel_rate_time_constant=0.02, resync_angle=0.5, resync_time=0.1,
-                 max_clock_offset=0.5, resync_after=1.0, max_wheel_rate=math.inf):
+                 max_clock_offset=0.5, resync_after=1.0, max_wheel_rate=math.inf, min_sample_spacing=0.0):
         self.kalman = kalman
         self.axes = axes
         self.health = health
@@ -121,6 +128,7 @@ class BalanceStateEstimator:
         self.max_clock_offset = max_clock_offset
         self.resync_after = resync_after
         self.max_wheel_rate = max_wheel_rate
+        self.min_sample_spacing = min_sample_spacing
         self.stream_resyncs = 0
         self.refused_since = {}  # stream -> clock of the first of its current run of out-of-order samples
         self.disagreement_max = 0.0  # largest low-passed |θ_acc − θ̂| since the last read [rad]
@@ -260,6 +268,9 @@ class BalanceStateEstimator:
             return False
         if previous is None or stamp > previous:
             self.refused_since.pop(source, None)
+            if previous is not None and stamp - previous < self.min_sample_spacing:
+                self.health.reject(f'{source}_too_frequent')
+                return False
             return True
         self.health.reject(f'{source}_duplicate_stamp' if stamp == previous else f'{source}_out_of_order')
         if now is not None:

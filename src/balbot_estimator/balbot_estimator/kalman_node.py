@@ -12,7 +12,13 @@ subscribes to it.
 Both inputs arrive as CDR bytes decoded by rosbags
 (:mod:`balbot_node.cdr_input`: about 56 µs less CPU per IMU sample than
 rclpy's conversion, 17 µs per JointState); bytes that do not decode are
-counted as ``imu_undecodable`` and ``wheels_undecodable``.
+counted as ``imu_undecodable`` and ``wheels_undecodable``, messages longer than any
+sample as ``imu_oversize`` and ``wheels_oversize``, undecoded.
+
+An input silent for longer than ``max_sample_gap`` is named: an ERROR
+"no imu/data_raw for 0.31 s" once it was heard (a WARN while it is awaited
+after start-up), logged once and published at once, not at the next
+second's diagnostics (:mod:`balbot_model.input_silence`).
 
 All parameters are read at start-up only (read-only; a run-time change is
 refused with that reason). ``resync_angle`` and ``resync_time`` re-initialise
@@ -21,6 +27,7 @@ after ``sim/reset`` (:mod:`balbot_estimator.balance_state`).
 """
 
 import math
+import time
 
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
@@ -31,6 +38,7 @@ from balbot_estimator.tilt_kalman import TiltKalman
 from balbot_model import interface, params
 from balbot_model.health import ERROR, WARN, Health
 from balbot_model.imu_axes import ImuAxes
+from balbot_model.input_silence import InputSilence
 from balbot_model.interface import STATE_JOINTS, WHEEL_JOINTS, joint_values
 from balbot_model.motor import GearedMotor
 from balbot_node.cdr_input import create_cdr_subscription
@@ -40,6 +48,7 @@ from balbot_node.parameters import declare_parameter
 from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
+from balbot_node.writer_watch import WriterWatch
 
 UNESTIMATED_VARIANCE = math.pi**2
 FRAME_TEMPLATES = 8  # output templates kept, one per IMU frame_id seen last
@@ -73,14 +82,15 @@ class KalmanNode(Node):
             declare('imu_pitch_axis', '+y', 'IMU axis of the pitch rotation, signed'),
         )
         self.health = Health()
+        max_sample_gap = declare('max_sample_gap', 0.25, 'an IMU gap longer than this restarts the filter; an '
+                                 'input silent this long is reported', 's', 0.001, 10.0)
         self.estimator = BalanceStateEstimator(
             TiltKalman(q_angle, q_bias, r_angle, robot.controller.control_period),
             axes,
             self.health,
             calibration_samples=samples,
             gyro_bias=gyro_bias,
-            max_sample_gap=declare('max_sample_gap', 0.25, 'an IMU gap longer than this restarts the filter', 's',
-                                   0.001, 10.0),
+            max_sample_gap=max_sample_gap,
             wheel_timeout=declare('wheel_timeout', 0.1, 'wheel data older than this (by stamp) are stale', 's',
                                   0.001, 10.0),
             wheel_rate_time_constant=declare('wheel_rate_time_constant', 0.02, 'low-pass on the wheel rate', 's',
@@ -94,6 +104,11 @@ class KalmanNode(Node):
                                  're-synchronised', 's', 0.01, 60.0),
             max_wheel_rate=declare('max_wheel_rate', 2.0 * GearedMotor(robot.motor).no_load_speed(
                 robot.drive.battery_voltage), 'largest plausible wheel rate (2x no-load speed)', 'rad/s', 0.1, 1e4),
+            # Half the loop's period: the sensors sample at the loop's rate (the encoders slower), so
+            # anything closer is a second writer's (balbot_model.topic_writers). A faster twin sets it.
+            min_sample_spacing=declare('min_sample_spacing', 0.5 * robot.controller.control_period,
+                                       'a sample stamped closer than this to its stream\'s last one is rejected; '
+                                       '0 never', 's', 0.0, 1.0),
         )
         declare_realtime(self, self.health)
         self.published = 0
@@ -103,10 +118,14 @@ class KalmanNode(Node):
         self.state_pub = self.create_publisher(JointState, interface.TOPIC_STATE, SENSOR_DATA)
         self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_FILTERED, SENSOR_DATA)
         create_cdr_subscription(self, Imu, interface.TOPIC_IMU_RAW, self.on_imu, SENSOR_STREAM,
-                                lambda error: self.health.reject('imu_undecodable'))
+                                lambda reason: self.health.reject(f'imu_{reason}'))
         create_cdr_subscription(self, JointState, interface.TOPIC_JOINT_STATES, self.on_joints, SENSOR_STREAM,
-                                lambda error: self.health.reject('wheels_undecodable'))
+                                lambda reason: self.health.reject(f'wheels_{reason}'))
         self.create_service(Trigger, interface.SERVICE_ESTIMATOR_RESET, self.on_reset)
+        self.writers = WriterWatch(self, self.health, [interface.TOPIC_IMU_RAW, interface.TOPIC_JOINT_STATES])
+        self.silence = InputSilence([interface.TOPIC_IMU_RAW, interface.TOPIC_JOINT_STATES], max_sample_gap,
+                                    time.monotonic())
+        self.silence_timer = self.create_timer(max_sample_gap / 4.0, self.check_inputs)
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: estimator',
                                                 interface.HARDWARE_ESTIMATOR, self.refresh_diagnostics)
 
@@ -134,6 +153,7 @@ class KalmanNode(Node):
         return self.frame_templates[frame_id]
 
     def on_joints(self, message):
+        self.silence.heard(interface.TOPIC_JOINT_STATES, time.monotonic())
         wheels = joint_values(message, WHEEL_JOINTS, 'position', 'velocity')
         if wheels is None:
             self.health.reject('wheels_names')
@@ -142,6 +162,7 @@ class KalmanNode(Node):
 
     def on_imu(self, message):
         """One IMU sample, decoded from CDR or an rclpy Imu (the same field names)."""
+        self.silence.heard(interface.TOPIC_IMU_RAW, time.monotonic())
         rate = (message.angular_velocity.x, message.angular_velocity.y, message.angular_velocity.z)
         accel = (message.linear_acceleration.x, message.linear_acceleration.y, message.linear_acceleration.z)
         estimate = self.estimator.on_imu(stamp_seconds(message.header), rate, accel, self.now())
@@ -172,6 +193,20 @@ class KalmanNode(Node):
             stamp.sec, stamp.nanosec, math.sin(estimate.theta / 2.0), math.cos(estimate.theta / 2.0),
             orientation_covariance, *estimate.rates.tolist(), rate_covariance,
             acceleration.x, acceleration.y, acceleration.z, raw.linear_acceleration_covariance)
+
+    def check_inputs(self):
+        """Name an input that went silent, or came back, once, and publish the diagnostics at once."""
+        now = time.monotonic()
+        newly, back = self.silence.check(now)
+        for name in newly:
+            self.get_logger().error(f'{self.silence.describe(name, now)}: no state')
+        for name in back:
+            self.get_logger().info(f'{name} is back')
+        lost, awaited = self.silence.lost(), self.silence.awaited()
+        self.health.set_alarm('inputs', '; '.join(self.silence.describe(n, now) for n in lost) or None, ERROR)
+        self.health.set_alarm('awaited', '; '.join(self.silence.describe(n, now) for n in awaited) or None, WARN)
+        if newly or back:
+            self.diagnostics.publish()
 
     def on_reset(self, request, response):
         self.estimator.reset()

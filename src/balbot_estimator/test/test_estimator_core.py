@@ -105,10 +105,13 @@ def test_state_forms_phi_from_the_relative_encoder_angle_plus_theta():
         (lambda e, t: e.on_imu(t - 10 * PERIOD, [0, 0, 0], [0, 0, 9.81]), 'imu_out_of_order'),
         (lambda e, t: e.on_wheels(t, [math.nan, 0.0], [0.0, 0.0]), 'wheels_not_finite'),
         (lambda e, t: e.on_wheels(t - 10 * PERIOD, [0.0, 0.0], [0.0, 0.0]), 'wheels_out_of_order'),
+        # Closer than a sensor of the loop samples: a second writer's (balbot_model.topic_writers).
+        (lambda e, t: e.on_imu(t - 0.6 * PERIOD, [0, 0, 0], [0, 0, 9.81]), 'imu_too_frequent'),
+        (lambda e, t: e.on_wheels(t - 0.6 * PERIOD, [0.3, 0.3], [0.0, 0.0]), 'wheels_too_frequent'),
     ],
 )
 def test_bad_samples_are_rejected_counted_and_survived(bad, reason):
-    estimator, health = make_estimator(calibration_samples=0)
+    estimator, health = make_estimator(calibration_samples=0, min_sample_spacing=0.5 * PERIOD)
     stamps = np.arange(50) * PERIOD
     feed(estimator, stamps)
     before = estimator.kalman.angle

@@ -6,8 +6,10 @@ publish ``wheel_torque``. The wheel nodes (sim_node, qik_node) defend in
 depth with :class:`CommandSources`:
 
 - the node looks up, a few times a second, which nodes publish
-  ``wheel_torque``. Any publisher other than the configured
-  ``controller_node`` is an intruder, reported as an ERROR that names it;
+  ``wheel_torque``, endpoint by endpoint. Any publisher other than the
+  configured ``controller_node`` is an intruder, reported as an ERROR that
+  names it; so is a second endpoint of the controller's name (a second
+  lqr_node started by mistake: :mod:`balbot_model.topic_writers`);
 - while no intruder is there, every command is used (after the nodes' own
   checks: names, finiteness, plausible magnitude);
 - while one is, a message cannot be told apart by its sender: rclpy's
@@ -26,6 +28,8 @@ depth with :class:`CommandSources`:
 This is not authentication: a publisher that copies stamps from ``state``
 gets through. The real defence is SROS2 (docs/reliability.md, "Security").
 """
+
+from balbot_model.topic_writers import writers_fault
 
 __all__ = ['CommandSources', 'UNATTRIBUTED', 'qualified_name']
 
@@ -50,15 +54,19 @@ class CommandSources:
     def __init__(self, controller):
         self.controller = controller
         self.intruders = ()
+        self.writers = ()
 
     def update(self, publishers):
-        """Record the fully qualified names of the nodes publishing ``wheel_torque`` now.
+        """Record the fully qualified names of the endpoints publishing ``wheel_torque`` now.
+
+        A name twice is two writers: two nodes of that name, or one with two publishers.
 
         Returns
         -------
         tuple of str
             The intruders that were not there at the last update (to log once).
         """
+        self.writers = tuple(sorted(publishers))
         intruders = tuple(sorted({name for name in publishers if name != self.controller}))
         new = tuple(name for name in intruders if name not in self.intruders)
         self.intruders = intruders
@@ -71,8 +79,8 @@ class CommandSources:
         return None
 
     def fault(self):
-        """The ERROR text while an intruder publishes ``wheel_torque``, else None."""
-        if not self.intruders:
-            return None
-        return (f'wheel_torque also published by {", ".join(self.intruders)} (only {self.controller} may): '
-                f'commands not answering a sample are rejected')
+        """The ERROR text while an intruder or a second controller publishes ``wheel_torque``, else None."""
+        if self.intruders:
+            return (f'wheel_torque also published by {", ".join(self.intruders)} (only {self.controller} may): '
+                    f'commands not answering a sample are rejected')
+        return writers_fault('wheel_torque', self.writers)

@@ -46,3 +46,13 @@ def test_an_alarm_stands_beside_the_fault_at_the_higher_level():
     assert health.summary()[:2] == (ERROR, 'intruder /rogue')
     health.set_alarm('command_source', None)
     assert health.summary()[:2] == (0, 'ok')
+
+
+def test_a_second_controller_of_the_same_name_is_a_fault_naming_it_twice():
+    """A second lqr_node started by mistake: its torques answer samples too, so only the alarm can tell."""
+    sources = CommandSources('/lqr_node')
+    sources.update(['/lqr_node', '/lqr_node'])
+    assert sources.intruders == ()
+    assert '2 writers' in sources.fault() and '/lqr_node x2' in sources.fault()
+    sources.update(['/lqr_node'])
+    assert sources.fault() is None

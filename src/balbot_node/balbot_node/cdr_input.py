@@ -20,13 +20,22 @@ as it would read the rclpy message. Outgoing messages take its values
 
 A raw subscription receives whatever a publisher sends, a serialized
 publisher's arbitrary bytes too: what does not decode goes to
-``on_undecodable`` (the node counts it), never into the callback.
+``on_rejected('undecodable')`` (the node counts it), never into the
+callback. So does, as ``'oversize'``, a message longer than
+``MAX_MESSAGE_BYTES``, before any decoding: the loop's messages are 100-400
+bytes, and a ``wheel_torque`` of 10⁵ entries at 20 Hz once stalled sim_node
+for 385-622 ms at a time while rosbags decoded its names, and the twin
+fell. Its length is all such a message costs now.
 """
 
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
-__all__ = ['TYPESTORE', 'create_cdr_subscription', 'decoder', 'typename']
+__all__ = ['MAX_MESSAGE_BYTES', 'TYPESTORE', 'create_cdr_subscription', 'decoder', 'typename']
+
+#: The longest message a loop input decodes [bytes]: ten times a JointState or an Imu with names and a
+#: frame_id of 64 characters each, and far below the arrays of a flood.
+MAX_MESSAGE_BYTES = 4096
 
 #: rosbags' message types of ROS 2 Jazzy
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -52,15 +61,22 @@ def decoder(msg_type):
     return decode
 
 
-def create_cdr_subscription(node, msg_type, topic, callback, qos, on_undecodable):
-    """Subscribe ``callback(decoded)`` to ``topic``; bytes that do not decode call ``on_undecodable(error)``."""
+def create_cdr_subscription(node, msg_type, topic, callback, qos, on_rejected, max_bytes=MAX_MESSAGE_BYTES):
+    """Subscribe ``callback(decoded)`` to ``topic``; what is refused calls ``on_rejected(reason)``.
+
+    ``reason`` is ``'oversize'`` for more than ``max_bytes`` bytes (not decoded at all), ``'undecodable'``
+    for bytes that are no ``msg_type``.
+    """
     decode = decoder(msg_type)
 
     def on_bytes(data):
+        if len(data) > max_bytes:
+            on_rejected('oversize')
+            return
         try:
             message = decode(data)
-        except ValueError as error:
-            on_undecodable(error)
+        except ValueError:
+            on_rejected('undecodable')
             return
         callback(message)
 

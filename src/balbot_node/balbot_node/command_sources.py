@@ -2,18 +2,21 @@
 
 sim_node and qik_node create one :class:`CommandSourceWatch`: it declares
 ``controller_node``, looks up the ``wheel_torque`` publishers every
-``PERIOD``, logs each new intruder once, and holds the ERROR alarm
-``command_source`` in the node's health while one is there. The node asks
+``PERIOD``, endpoint by endpoint (:mod:`balbot_model.topic_writers`), logs
+each new fault once (an intruder, or a second controller of the same name),
+and holds the ERROR alarm ``command_source`` in the node's health while it
+lasts. The node asks
 :meth:`CommandSourceWatch.rejection` for each command it received.
 """
 
 from balbot_model import interface
 from balbot_model.command_source import CommandSources, qualified_name
+from balbot_model.topic_writers import KEY_WRITERS, writers_text
 from balbot_node.parameters import declare_parameter
+from balbot_node.writer_watch import PERIOD, topic_writers
 
-__all__ = ['CommandSourceWatch', 'PERIOD']
+__all__ = ['CommandSourceWatch']
 
-PERIOD = 0.2  # s between graph lookups: an intruder is seen within this, at ~20 µs a lookup
 ALARM = 'command_source'
 
 
@@ -29,17 +32,19 @@ class CommandSourceWatch:
             controller = qualified_name(controller, node.get_namespace())
         self.sources = CommandSources(controller)
         self.topic = node.resolve_topic_name(interface.TOPIC_WHEEL_TORQUE)
+        self.logged = None  # the fault last logged
         self.timer = node.create_timer(PERIOD, self.refresh)
 
     def refresh(self):
-        publishers = [qualified_name(info.node_name, info.node_namespace)
-                      for info in self.node.get_publishers_info_by_topic(self.topic)]
-        for intruder in self.sources.update(publishers):
-            self.node.get_logger().error(
-                f'{intruder} publishes {self.topic}; only {self.sources.controller} may: '
-                'its commands are rejected unless they answer a sample')
-        self.health.set_alarm(ALARM, self.sources.fault())
+        publishers = topic_writers(self.node, self.topic)
+        self.sources.update(publishers)
+        fault = self.sources.fault()
+        if fault is not None and fault != self.logged:
+            self.node.get_logger().error(fault)
+        self.logged = fault
+        self.health.set_alarm(ALARM, fault)
         self.health.record('wheel_torque_intruders', ' '.join(self.sources.intruders) or 'none')
+        self.health.record(f'{KEY_WRITERS}{self.topic}', writers_text(publishers))
 
     def rejection(self, answers_a_sample):
         """None if the command may be used, else the reason to count it under."""

@@ -8,16 +8,23 @@ of these hold:
 
 1. **estimator**: kalman_node is past its gyro calibration (diagnostics
    ``calibrating`` false) and publishes ``state``;
-2. **controller**: lqr_node is armed (unless the caller arms it last, as one
-   arms the robot: ``armed=False``) and has answered ``answers`` states with
-   torques that carry those states' stamps (degraded-mode outputs carry the
-   controller's own clock and never count);
+2. **controller**: lqr_node is armed and has answered ``answers`` states
+   with torques that carry those states' stamps (degraded-mode outputs carry
+   the controller's own clock and never count). A caller that arms it last,
+   as one arms the robot (``armed=False``), gets "ready" from a disarmed
+   controller that reports and has not latched a fall: disarmed, it is
+   silent, so its answers can only be proved once armed (set ``armed`` and
+   wait again);
 3. **wheels** (when the graph has a node that applies the torques and
    counts it): it reports ``answers`` applied commands that answer a sample of
    the loop (``commands_answering_samples``). sim_node counts the commands
    stamped with one of its own samples; on the robot's graph qik_node counts
    those stamped with one of the estimator's states that it sent to the Qik;
-4. **recorder** (when the graph records): the recorder's diagnostics list
+4. **one writer per loop topic**: no loop node reports a second writer of
+   a loop topic (``writers<topic>`` in its diagnostics,
+   :mod:`balbot_model.topic_writers`); a second sim_node once left "ready"
+   standing while the loop it had joined fell;
+5. **recorder** (when the graph records): the recorder's diagnostics list
    every topic in ``recorded`` (``messages<topic>``), so it joins none of
    them while the robot balances. A reader that joins a loop topic can stop
    the topic's writer, most likely while Fast DDS opens the new reader's
@@ -39,6 +46,7 @@ import time
 from collections import deque
 
 from balbot_model import interface
+from balbot_model.topic_writers import KEY_WRITERS, writers_fault, writers_from_text
 from balbot_node.client import wait_until
 from balbot_node.errors import NotReadyError
 
@@ -112,6 +120,13 @@ class LoopReadiness:
                     return f'{estimator} is calibrating the gyro (the robot must be held still)'
             if self.states == 0:
                 return f'no state from {estimator if self.estimator else twin}'
+            second_writer = self._second_writer()
+            if second_writer is not None:
+                return second_writer
+            if (not self.armed and interface.HARDWARE_CONTROLLER in self._status
+                    and not _flag(controller_values, interface.KEY_ARMED)
+                    and not _flag(controller_values, interface.KEY_FALLEN)):
+                return self._recorder_missing() if self.recorded else None  # silent until armed: module docstring
             if self.answered < self.needed:
                 return (f'{controller} answered {self.answered} of {self.states} states (needs {self.needed}): '
                         'not running, or not matched to state/wheel_torque yet')
@@ -130,6 +145,16 @@ class LoopReadiness:
             if self.recorded:
                 return self._recorder_missing()
             return None
+
+    def _second_writer(self):
+        """The fault of the first loop topic a loop node reports two writers of, naming the node; else None."""
+        for name, values in self._status.values():
+            for key, value in values.items():
+                if key.startswith(KEY_WRITERS):
+                    fault = writers_fault(key[len(KEY_WRITERS):], writers_from_text(value))
+                    if fault is not None:
+                        return f'{fault} (reported by {name})'
+        return None
 
     def _recorder_missing(self):
         recorder, values = self._node(interface.HARDWARE_RECORDER, 'recorder')

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
-from sensor_msgs.msg import Imu
+from sensor_msgs.msg import Imu, JointState
 
 from balbot_node.cdr_input import create_cdr_subscription, decoder
+from balbot_node.cdr_output import wire_bytes
 
 COVARIANCES = ('orientation_covariance', 'angular_velocity_covariance', 'linear_acceleration_covariance')
 
@@ -66,7 +67,17 @@ def test_the_subscription_is_raw_and_routes_good_and_bad_bytes_apart():
     node.deliver(serialize_message(sent))
     node.deliver(b'garbage!')
     assert [m.linear_acceleration.z for m in received] == [sent.linear_acceleration.z]
-    assert len(undecodable) == 1 and 'sensor_msgs/msg/Imu' in str(undecodable[0])
+    assert undecodable == ['undecodable']
+
+
+def test_a_message_longer_than_the_limit_is_refused_undecoded():
+    node, received, rejected = FakeNode(), [], []
+    create_cdr_subscription(node, JointState, 'wheel_torque', received.append, 5, rejected.append)
+    flood = JointState(name=['w'] * 100_000, effort=[0.1] * 100_000)
+    node.deliver(serialize_message(flood))
+    assert received == [] and rejected == ['oversize']
+    node.deliver(wire_bytes(JointState(name=['left_wheel', 'right_wheel'], effort=[0.1, 0.1])))
+    assert len(received) == 1 and rejected == ['oversize']
 
 
 def test_up_to_three_bytes_of_cdr_padding_after_the_message_decode():

@@ -75,3 +75,25 @@ def test_on_the_robots_graph_the_wheels_link_is_qik_nodes_count():
     readiness.on_status(interface.HARDWARE_DRIVE, 'qik_node: Qik 2s9v1', [(interface.KEY_ANSWERED_COMMANDS, '3')])
     assert readiness.missing() is None
     assert closed_loop(LoopReadiness(answers=3, wheels=None), answers=3).missing() is None
+
+
+def test_a_disarmed_controller_answers_nothing_and_the_caller_who_arms_it_last_gets_ready():
+    """Disarmed, lqr_node is silent: no answers to count, so they are proved only after enable."""
+    readiness = disarmed(LoopReadiness(answers=3, armed=False))
+    readiness.on_status(interface.HARDWARE_ESTIMATOR, 'kalman_node: estimator', [(interface.KEY_CALIBRATING, 'False')])
+    readiness.on_state(1)
+    assert readiness.missing() is None
+    readiness.armed = True  # armed now: the answers must come
+    assert 'answered 0 of 1 states' in readiness.missing()
+
+
+def test_a_second_writer_of_a_loop_topic_keeps_the_loop_from_ready_naming_the_reporter():
+    readiness = closed_loop(LoopReadiness(answers=3))
+    readiness.on_status(interface.HARDWARE_ESTIMATOR, 'kalman_node: estimator',
+                        [(interface.KEY_CALIBRATING, 'False'), ('writers/imu/data_raw', '/sim_node /sim_node'),
+                         ('writers/joint_states', '/sim_node')])
+    assert readiness.missing() == ('/imu/data_raw has 2 writers (/sim_node x2): the loop needs exactly one '
+                                   '(reported by kalman_node)')
+    readiness.on_status(interface.HARDWARE_ESTIMATOR, 'kalman_node: estimator',
+                        [(interface.KEY_CALIBRATING, 'False'), ('writers/imu/data_raw', '/sim_node')])
+    assert readiness.missing() is None

@@ -130,7 +130,7 @@ class SimNode(Node):
         self.joint_pub = self.create_publisher(JointState, interface.TOPIC_JOINT_STATES, SENSOR_DATA)
         self.truth_pub = self.create_publisher(JointState, interface.TOPIC_SIM_STATE, SENSOR_DATA)
         create_cdr_subscription(self, JointState, interface.TOPIC_WHEEL_TORQUE, self.on_wheel_torque, SENSOR_DATA,
-                                lambda error: self.health.reject('torque_undecodable'))
+                                lambda reason: self.health.reject(f'torque_{reason}'))
         self.create_service(Trigger, interface.SERVICE_SIM_RESET, self.on_reset)
         self.create_service(Trigger, interface.SERVICE_SIM_RELEASE, self.on_release)
         self.create_service(Trigger, interface.SERVICE_SIM_PUSH, self.on_push)
