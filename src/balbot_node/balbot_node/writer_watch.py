@@ -19,9 +19,19 @@ PERIOD = 0.2  # s between graph lookups: a second writer is seen within this, at
 ALARM = 'writers'
 
 
+# What the graph cache calls the node of an endpoint discovered before its participant's node list
+# (rmw_dds_common): for a few hundred ms after a node appears, its publishers have no name yet.
+UNRESOLVED_NAME = '_NODE_NAME_UNKNOWN_'
+
+
 def topic_writers(node, topic):
-    """The fully qualified node name of each endpoint publishing the resolved ``topic``, as ``node`` sees them."""
-    return [qualified_name(info.node_name, info.node_namespace) for info in node.get_publishers_info_by_topic(topic)]
+    """The fully qualified node name of each endpoint publishing the resolved ``topic``, as ``node`` sees them.
+
+    An endpoint whose node is not resolved yet is left out until it is: counted under that placeholder, the
+    controller's own publisher was once reported as an intruder for the moment after it appeared.
+    """
+    return [qualified_name(info.node_name, info.node_namespace) for info in node.get_publishers_info_by_topic(topic)
+            if info.node_name != UNRESOLVED_NAME]
 
 
 def loop_writer_faults(node):
