@@ -1,13 +1,15 @@
 """recorder_node as a separate process: what the probe publishes is what the bag holds."""
 
+import resource
 import signal
+import subprocess
 import time
 
 import pytest
 import yaml
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.highlevel import AnyReader
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import Image, Imu, JointState
 
 from balbot_analysis.bag_io import read_bag, recover
 from balbot_node.client import wait_until
@@ -190,3 +192,85 @@ def test_bad_params_file_is_one_line_and_exit_code_1(nodes, tmp_path, content, n
     assert len(lines) == 1, lines
     assert 'Traceback' not in lines[0] and (str(params_file) if named == 'file' else named) in lines[0]
     assert not (tmp_path / 'bag').exists()
+
+
+#: Room on the full "disk" [bytes]: about 40 of the 100 kB images below.
+DISK_SIZE = 4 * 2**20
+
+
+@pytest.fixture
+def small_tmpfs(tmp_path):
+    """A real 4 MiB file system, mounted for the test (needs root or CAP_SYS_ADMIN, else the test is skipped)."""
+    mount_point = tmp_path / 'disk'
+    mount_point.mkdir()
+    mounted = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={DISK_SIZE}', 'tmpfs', str(mount_point)],
+                             capture_output=True, text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs here: {mounted.stderr.strip()}')
+    yield mount_point
+    subprocess.run(['umount', '-l', str(mount_point)], check=False)
+
+
+def limit_file_size():
+    """In the recorder's process: no file may grow past DISK_SIZE. A write beyond fails with EFBIG, as one on a
+    full disk fails with ENOSPC (the same OSError path); SIGXFSZ, which would kill the process, is ignored."""
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (DISK_SIZE, resource.RLIM_INFINITY))
+
+
+def big_image(i):
+    message = Image(height=1, width=100_000, encoding='mono8', step=100_000, data=bytes(100_000))
+    message.header.stamp.sec = 1000 + i
+    return message
+
+
+@pytest.mark.parametrize(
+    ('storage', 'disk', 'reason'),
+    [
+        ('mcap', 'tmpfs', 'no space left on device (ENOSPC)'),
+        ('mcap', 'file_size_limit', 'file too large (EFBIG)'),
+        ('sqlite3', 'tmpfs', 'database or disk is full (SQLITE_FULL)'),
+        ('sqlite3', 'file_size_limit', 'disk I/O error (SQLITE_IOERR_WRITE)'),
+    ],
+)
+def test_a_full_disk_closes_the_bag_with_what_it_holds_and_exits_1(
+    nodes, probe, tmp_path, request, monkeypatch, storage, disk, reason
+):
+    if disk == 'tmpfs':
+        output = request.getfixturevalue('small_tmpfs') / 'bag'
+        recorder = start_recorder(nodes, output, storage=storage, topics=['camera'], flush_period=0.1,
+                                  discovery_period=0.2)
+    else:
+        output = tmp_path / 'bag'
+        with monkeypatch.context() as patch:  # NodeProcess's Popen, with the limit set in the child
+            popen = subprocess.Popen
+            patch.setattr(subprocess, 'Popen', lambda *a, **k: popen(*a, preexec_fn=limit_file_size, **k))
+            recorder = start_recorder(nodes, output, storage=storage, topics=['camera'], flush_period=0.1,
+                                      discovery_period=0.2)
+    publisher = probe.node.create_publisher(Image, 'camera', RELIABLE)
+    wait_until(lambda: publisher.get_subscription_count() >= 1, 20.0, 'recorder subscribed to camera')
+    sent = 0
+    while recorder.alive() and sent < 200:  # 20 MB: five times the room
+        publisher.publish(big_image(sent))
+        sent += 1
+        time.sleep(0.02)
+    recorder.process.wait(timeout=20)
+    output_text = recorder.output()
+
+    assert recorder.process.returncode == 1, output_text
+    assert 'Traceback' not in output_text and '[FATAL]' not in output_text, output_text
+    errors = [line for line in output_text.splitlines() if '[ERROR]' in line]
+    assert len(errors) == 1, output_text
+    assert f'{output}: cannot write the bag: {reason}; closed it with the ' in errors[0], errors[0]
+
+    # Closed, with metadata for what its file holds: a clean prefix of what was sent.
+    with AnyReader([output]) as reader:
+        (connection,) = reader.connections
+        stamps = [reader.deserialize(raw, connection.msgtype).header.stamp.sec
+                  for _, _, raw in reader.messages(connections=[connection])]
+    assert 0 < len(stamps) < sent
+    assert stamps == [1000 + i for i in range(len(stamps))]
+    assert f'the {len(stamps)} messages it held by then' in errors[0]
+    metadata = yaml.safe_load((output / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert metadata['message_count'] == len(stamps) == connection.msgcount
+    assert read_bag(output).closed_cleanly

@@ -21,6 +21,21 @@ Parameters (all read-only after start):
 SIGINT or SIGTERM closes the bag (summary and ``metadata.yaml``). A bad
 ``--params-file`` or parameter is one line on stderr and exit code 1.
 
+A full disk, or any OSError while writing (ENOSPC, EDQUOT, EFBIG, EIO; for
+sqlite3 also "database or disk is full"), ends the recording the same way:
+the bag is closed at once with what its file held by then (summary and
+``metadata.yaml`` counting exactly that, so rosbags reads back a clean
+prefix; what was not yet flushed, at most ``flush_period`` or one 1 MiB
+chunk, is lost), the node logs one ERROR line naming the bag, the error
+("no space left on device (ENOSPC)") and the messages kept and lost, stops
+as on SIGTERM, and exits with code 1, without a traceback. It does not try
+to record on: a disk that is full stays full, and a recording with a gap
+would pass for a whole one. If even the summary finds no room, the MCAP
+file is closed without it (readers scan it), and if that fails too the bag
+is left as a killed recorder leaves it, which ``recover`` completes; the
+ERROR line says which (:mod:`balbot_analysis.bag_io`). Tested on a real
+full tmpfs and under a file-size limit (``tests/integration/test_recorder.py``).
+
 The node runs through :func:`balbot_node.runtime.run_node`, every balbot
 node's ``main()``, on rclpy's EventsExecutor: rclpy's default executor
 rebuilds its wait set in Python for every message and cost 240-290 µs of
@@ -38,6 +53,8 @@ does.
 """
 
 import importlib
+import signal
+import sys
 import time
 
 import rclpy
@@ -53,6 +70,7 @@ from rclpy.qos import (
 from balbot_analysis.bag_io import BagError, qos_profile
 from balbot_analysis.recording import BALBOT_TOPICS, Recording, check_period, default_output_path, subscription_policy
 from balbot_model import interface
+from balbot_model.shutdown import stop_requested
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.parameters import declare_parameter
 from balbot_node.runtime import run_node
@@ -85,6 +103,7 @@ class RecorderNode(Node):
             topics=topics,
             all_topics=all_topics,
             namespace=self.get_namespace(),
+            on_failure=self._recording_failed,
         )
         self.now_ns = time.time_ns
         self._pick_log_clock()
@@ -107,7 +126,8 @@ class RecorderNode(Node):
             if message_class is None:
                 continue
             offered = [p.qos_profile for p in publishers]
-            self.recording.start(topic, types[0], [_as_bag_qos(q) for q in offered])
+            if not self.recording.start(topic, types[0], [_as_bag_qos(q) for q in offered]):
+                return  # the bag could not take it: the recording is over
             self.create_subscription(
                 message_class, topic, self.writer_for(topic), self.subscription_qos(offered), raw=True
             )
@@ -148,10 +168,25 @@ class RecorderNode(Node):
 
         return write
 
+    def _recording_failed(self, message):
+        """A write failed and the bag is closed: one ERROR line, then stop as SIGTERM does (exit code 1: main)."""
+        if self.context.ok():
+            self.get_logger().error(message)
+            self.diagnostics.publish()
+        else:
+            _plain_logger().error(message)
+        if stop_requested() is None:  # not already stopping (a failure in close)
+            signal.raise_signal(signal.SIGTERM)
+
     def close(self):
         self.recording.close()
-        # The context may be shut down already (SIGINT/SIGTERM): log without rosout.
-        rclpy.logging.get_logger('balbot_analysis.recorder').info(f'closed bag {self.recording.writer.path}')
+        if self.recording.failure is None:
+            # The context may be shut down already (SIGINT/SIGTERM): log without rosout.
+            _plain_logger().info(f'closed bag {self.recording.writer.path}')
+
+
+def _plain_logger():
+    return rclpy.logging.get_logger('balbot_analysis.recorder')
 
 
 def _policy_name(policy):
@@ -173,7 +208,19 @@ def _as_bag_qos(profile):
 
 
 def main(args=None):
-    run_node('recorder_node', RecorderNode, args, RecorderNode.close, start_errors=(BagError,))
+    started = []
+
+    def start():
+        started.append(RecorderNode())
+        return started[-1]
+
+    try:
+        run_node('recorder_node', start, args, RecorderNode.close, start_errors=(BagError,))
+    except SystemExit as end:
+        # run_node ends a stopped node with 0; a recording that a write ended (its ERROR line logged) is a failure.
+        if end.code in (0, None) and started and started[-1].recording.failure is not None:
+            sys.exit(1)
+        raise
 
 
 if __name__ == '__main__':

@@ -9,12 +9,20 @@ Log time is the receive time on the recorder's clock, as ``ros2 bag record``
 does; the header stamps stay inside the messages, so an analysis can use
 either (sensor-to-torque latency is the log time of ``wheel_torque`` minus
 its header stamp).
+
+A write the disk does not take (ENOSPC, EDQUOT, EFBIG, EIO or any other
+OSError; sqlite3's "database or disk is full") ends the recording: the
+:class:`~balbot_analysis.bag_io.BagWriter` closes the bag with what its
+file held by then, :attr:`Recording.failure` says so in one line (the bag,
+the error, how many messages were kept and lost), ``on_failure`` is called
+once with that line, and from then on nothing is written or started: the
+recorder's job is over.
 """
 
 import math
 from datetime import datetime
 
-from balbot_analysis.bag_io import TYPESTORE, BagWriter, resolve
+from balbot_analysis.bag_io import TYPESTORE, BagWriteError, BagWriter, resolve
 from balbot_model import interface
 from balbot_model.health import Health
 
@@ -64,14 +72,19 @@ class Recording:
         ``all_topics``.
     :param all_topics: record every topic with a known type.
     :param namespace: the recorder's namespace, to resolve ``topics``.
+    :param on_failure: called once with :attr:`failure` when a write fails.
     """
 
-    def __init__(self, path, storage='mcap', topics=BALBOT_TOPICS, all_topics=False, namespace='/'):
+    def __init__(self, path, storage='mcap', topics=BALBOT_TOPICS, all_topics=False, namespace='/',
+                 on_failure=None):
         self.writer = BagWriter(path, storage)
         self.wanted = {resolve(t, namespace) for t in topics}
         self.all_topics = all_topics
         self.health = Health()
         self.skipped = {}
+        #: Once a write failed: the one line saying so (the bag is closed, nothing more is written).
+        self.failure = None
+        self.on_failure = on_failure
 
     def wants(self, topic):
         return self.all_topics or topic in self.wanted
@@ -82,7 +95,7 @@ class Recording:
         A topic is judged once: one with several types, or a type outside
         the Jazzy typestore, is skipped and counted in :attr:`health`.
         """
-        if self.writer.has_topic(topic) or topic in self.skipped or not self.wants(topic):
+        if self.failure is not None or self.writer.has_topic(topic) or topic in self.skipped or not self.wants(topic):
             return False
         if len(types) != 1:
             return self._skip(topic, 'several_types', f'{len(types)} types: {", ".join(types)}')
@@ -91,23 +104,63 @@ class Recording:
         return True
 
     def start(self, topic, msgtype, offered_qos_profiles):
-        self.writer.add_topic(topic, msgtype, offered_qos_profiles)
+        """Start recording ``topic``; False if that failed (a write failure: see :attr:`failure`)."""
+        try:
+            self.writer.add_topic(topic, msgtype, offered_qos_profiles)
+        except BagWriteError as error:
+            self._fail(error)
+            return False
         self.health.record(f'{interface.KEY_RECORDED_MESSAGES}{topic}', 0)
+        return True
 
     def write(self, topic, log_time_ns, raw):
-        self.writer.write(topic, log_time_ns, raw)
+        if self.failure is None:
+            try:
+                self.writer.write(topic, log_time_ns, raw)
+            except BagWriteError as error:
+                self._fail(error)
 
     def writer_for(self, topic):
-        """``write(log_time_ns, raw)`` for a started topic, for its subscription callback."""
-        return self.writer.writer_for(topic)
+        """``write(log_time_ns, raw)`` for a started topic, for its subscription callback; never raises."""
+        write_topic = self.writer.writer_for(topic)
+
+        def write(log_time_ns, raw):
+            if self.failure is None:
+                try:
+                    write_topic(log_time_ns, raw)
+                except BagWriteError as error:
+                    self._fail(error)
+
+        return write
 
     def flush(self):
-        self.writer.flush()
+        if self.failure is not None:
+            return
+        try:
+            self.writer.flush()
+        except BagWriteError as error:
+            self._fail(error)
+            return
+        self._record_counts()
+
+    def close(self):
+        """Close the bag (if a write has not closed it already); never raises."""
+        if self.failure is None:
+            try:
+                self.writer.close()
+            except BagWriteError as error:
+                self._fail(error)
+
+    def _record_counts(self):
         for topic, count in self.writer.counts.items():
             self.health.record(f'{interface.KEY_RECORDED_MESSAGES}{topic}', count)
 
-    def close(self):
-        self.writer.close()
+    def _fail(self, error):
+        self.failure = str(error)
+        self.health.set_fault(self.failure)
+        self._record_counts()  # what the closed bag holds
+        if self.on_failure is not None:
+            self.on_failure(self.failure)
 
     def _skip(self, topic, reason, detail):
         self.skipped[topic] = detail
