@@ -6,6 +6,7 @@ real command line: one line on stdout and exit 0, or one ``op: <reason>`` line o
 """
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -22,11 +23,14 @@ STARTUP_TIMEOUT = 60.0  # s for three nodes to start and report on this shared 2
 LOOP_NODES = ('sim_node', 'kalman_node', 'lqr_node')
 
 
-def op(*arguments):
-    """Run the operator command; returns (exit status, stdout lines, stderr text, seconds taken)."""
+def op(*arguments, env=None):
+    """Run the operator command; returns (exit status, stdout lines, stderr text, seconds taken).
+
+    :param env: variables to set for this run, over the session's environment.
+    """
     started = time.monotonic()
-    result = subprocess.run([sys.executable, '-m', 'balbot_node.operator', *arguments], env=os.environ,
-                            capture_output=True, text=True, timeout=COMMAND_TIMEOUT)
+    result = subprocess.run([sys.executable, '-m', 'balbot_node.operator', *arguments],
+                            env={**os.environ, **(env or {})}, capture_output=True, text=True, timeout=COMMAND_TIMEOUT)
     return result.returncode, result.stdout.splitlines(), result.stderr, time.monotonic() - started
 
 
@@ -39,10 +43,13 @@ def succeeds(*arguments):
     return lines[0]
 
 
-def fails(*arguments):
-    """The one ``op: ...`` line a failing command prints on stderr."""
-    status, lines, stderr, seconds = op(*arguments)
-    assert status == 1, (arguments, status, lines, stderr)
+def fails(*arguments, env=None, status=1):
+    """The one ``op: ...`` line a failing command prints on stderr.
+
+    :param status: the exit status expected: 1, or 2 for a usage error.
+    """
+    exit_status, lines, stderr, seconds = op(*arguments, env=env)
+    assert exit_status == status, (arguments, exit_status, lines, stderr)
     assert lines == [], lines
     assert 'Traceback' not in stderr, stderr
     reason = stderr.strip().splitlines()
@@ -83,6 +90,68 @@ def test_a_command_for_an_absent_node_fails_fast_naming_it(nodes):
     assert seconds < 10.0, f'took {seconds:.1f} s'
 
 
+def test_an_invalid_node_name_is_a_usage_error_not_a_traceback():
+    # Refused before any ROS node starts: no graph needed. It used to fail in rclpy's service-name check.
+    reason, _ = fails('get', '../../x', 'fall_angle', status=2)
+    assert reason.startswith("op: invalid node name '../../x': namespace must not contain characters"), reason
+
+
+@pytest.mark.graph  # op starts a DDS participant (no node answers it)
+@pytest.mark.parametrize('value', ['-inf', '-1e-3', '-1E+3'])  # argparse took -1 and -.5
+def test_a_negative_value_is_sent_not_taken_for_an_option(value):
+    # A usage error (exit 2) before; now it reaches the absent lqr_node, and fails as such.
+    reason, _ = fails('set', 'lqr_node', 'fall_angle', value, '--timeout', '1')
+    assert 'lqr_node/describe_parameters' in reason and 'is lqr_node running?' in reason, reason
+
+
+def test_a_domain_id_fast_dds_cannot_map_is_one_line_and_stdout_stays_empty():
+    # Fast DDS printed its error on stdout and exit()ed (status 1, no op line): now op refuses the domain first.
+    reason, _ = fails('status', '--timeout', '1', env={'ROS_DOMAIN_ID': '233'})
+    assert reason == "op: status: ROS_DOMAIN_ID must be a whole number from 0 to 232, got '233'", reason
+
+
+def test_ctrl_c_is_one_line_not_a_traceback(probe):
+    # rclpy's SIGINT handler shut the context down under the wait: RCLError ("context is invalid") or
+    # ExternalShutdownException, and a traceback. The signal is sent once op's node is in the graph, and a
+    # second on, so that it lands in the command's wait for sim/release: sent at once, it once reached the old
+    # code where Python's own handler still answered, and the test passed on it (with the pause, 3 of 3 failed).
+    process = subprocess.Popen([sys.executable, '-m', 'balbot_node.operator', 'release', '--timeout', '60'],
+                               env=os.environ, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_until(lambda: f'op_{process.pid}' in probe.node.get_node_names() or process.poll() is not None,
+                   STARTUP_TIMEOUT, f'op_{process.pid} in the graph')
+        time.sleep(1.0)
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=COMMAND_TIMEOUT)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert (process.returncode, stdout, stderr) == (1, '', 'op: release: interrupted\n')
+
+
+def test_status_defuses_what_a_hostile_node_reports(probe):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from balbot_node.qos import DIAGNOSTICS
+
+    escapes = '\x1b]0;title\x07\x1b[2J\x1b[31m'  # set the window title, clear the screen, red
+    status = DiagnosticStatus(level=bytes([2]), name=escapes + 'n' * 100_000, message=escapes + 'one\r\ntwo',
+                              hardware_id='hostile', values=[KeyValue(key='k\x1b', value='v\n' * 1000)])
+    publisher = probe.node.create_publisher(DiagnosticArray, interface.TOPIC_DIAGNOSTICS, DIAGNOSTICS)
+    probe.node.create_timer(0.2, lambda: publisher.publish(DiagnosticArray(status=[status])))
+
+    status_code, lines, stderr, _ = op('status', '--timeout', '3')
+    assert status_code == 0 and len(lines) == 1, (status_code, [line[:300] for line in lines], stderr[:300])
+    line = lines[0]
+    assert not any(character in line for character in '\x1b\x07\r'), line[:300]
+    hostile = line.split(' | ')[0]  # "<name>: ERROR <message>", each cut to 200 characters
+    name, message = hostile.split(': ERROR ')
+    assert len(name) == 200 and name.endswith('\N{HORIZONTAL ELLIPSIS}'), name
+    assert message == '\N{REPLACEMENT CHARACTER}]0;title\N{REPLACEMENT CHARACTER}\N{REPLACEMENT CHARACTER}[2J' \
+                      '\N{REPLACEMENT CHARACTER}[31mone  two', message
+
+
 def test_operator_drives_the_loop_nodes(nodes, probe):
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -115,6 +184,8 @@ def test_operator_drives_the_loop_nodes(nodes, probe):
 
     reason, _ = fails('set', 'lqr_node', 'fall_angle', '3.0')
     assert 'lqr_node' in reason and 'range' in reason, reason
+    reason, _ = fails('set', 'lqr_node', 'fall_angle', '-inf')  # a value (not an option), sent as a double
+    assert 'lqr_node refused fall_angle = -inf' in reason and 'range' in reason, reason
     reason, _ = fails('set', 'kalman_node', 'resync_angle', '0.3')
     assert 'kalman_node' in reason and 'read-only' in reason, reason
     assert succeeds('get', 'lqr_node', 'fall_angle') == 'lqr_node fall_angle = 1.0'  # the refusal changed nothing

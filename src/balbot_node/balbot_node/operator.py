@@ -17,10 +17,25 @@ Every command prints one line on stdout and exits 0, or one line
 ``op: <reason>`` on stderr and exits 1 (a usage error exits 2). A service
 that does not appear within ``--timeout`` seconds (default 5) is reported
 with the node expected to provide it. Node names may be given with or
-without the leading '/'. The command is a node like any other: it honours
-ROS_DOMAIN_ID, and discovery stays on this machine
+without the leading '/'; one that ROS would refuse (``../../x``, ``1node``)
+is a usage error, found before any ROS node starts. A VALUE or FORCE_N that
+is a negative number (``-1``, ``-.5``, ``-1e-3``, ``-inf``) is a value, not an
+option; any other value that begins with '-' needs ``--`` before it. Ctrl-C
+is ``op: <command>: interrupted``, exit 1.
+
+The command is a node like any other: it honours ROS_DOMAIN_ID (0 to 232:
+above that the RTPS ports pass 65535, and Fast DDS would print to stdout and
+exit), and discovery stays on this machine
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the environment says
-otherwise.
+otherwise. stdout carries op's line and nothing else: the middleware's own
+output (Fast DDS logs on stdout) is sent to stderr, so ``op get ... 2>/dev/null``
+in a script reads just the line.
+
+What other nodes say (diagnostics names and messages, service answers,
+refusals, parameter descriptions) is printed through :func:`printable`:
+control characters (terminal escapes, line breaks) are replaced, and a
+diagnostics field or service message is cut at 200 characters, so a node
+cannot break the one line or drive the operator's terminal.
 
 ``status`` listens to ``diagnostics`` for 1.5 s, and on, up to
 ``--timeout``, until every node seen has reported: nodes report once a
@@ -43,6 +58,7 @@ import os
 import sys
 import threading
 import time
+import unicodedata
 
 import yaml
 from rcl_interfaces.msg import ParameterType
@@ -51,9 +67,15 @@ from balbot_model import interface
 from balbot_model.health import ERROR, OK, STALE, WARN
 from balbot_node.errors import GraphError, OperatorError
 
-__all__ = ['main', 'parse_value', 'format_value']
+__all__ = ['main', 'parse_arguments', 'parse_value', 'format_value', 'printable', 'is_negative_number']
 
 DEFAULT_TIMEOUT = 5.0  # s for a service to appear, and again for its answer
+# RTPS maps domain d to UDP ports from 7400 + 250 d: above 232 they pass 65535, and Fast DDS then prints to
+# stdout and exit()s the process from C++, before op can say why.
+MAX_DOMAIN_ID = 232
+# Characters of another node's text shown per field (a diagnostics name or message, a service's answer): the
+# operator's one line is not a node's to fill (a 100 kB name once was).
+FIELD_LIMIT = 200
 # status listens at least LISTEN (nodes report once a second), then on, up to --timeout, until every
 # node seen has reported and none has turned up for DISCOVERY_QUIET. Seen: a discovered publisher of
 # diagnostics and, once a loop node has reported, a node at each end of the loop's streams
@@ -132,7 +154,11 @@ def _as_float(value):
 
 
 def format_value(value):
-    """A parameter value as it would be typed to ``set``."""
+    """A parameter value as it would be typed to ``set``.
+
+    A string with a control character (a line break, a terminal escape) is shown quoted and escaped, as
+    YAML reads it back: printed raw it would break the one line or reach the terminal.
+    """
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, float):
@@ -140,6 +166,8 @@ def format_value(value):
     if isinstance(value, list | tuple):
         return '[' + ', '.join(json.dumps(v) if isinstance(v, str) else format_value(v) for v in value) + ']'
     if isinstance(value, str):
+        if printable(value, None) != value:
+            return json.dumps(value)
         return value if value else "''"
     return str(value)
 
@@ -148,19 +176,96 @@ def _number(value):
     return format_value(float(value)) if isinstance(value, float) else str(value)
 
 
+# --- text from the command line and from other nodes ----------------------------------------------
+
+
+def is_negative_number(token):
+    """Whether a command-line token is a negative number, so a value and never an option.
+
+    argparse takes only ``-1`` and ``-.5`` for numbers; ``-1e-3`` and ``-inf`` it reads as unknown
+    options. A number here is what ``float`` reads (``-1e-3``, ``-inf``, ``-nan``) or YAML does
+    (``-.inf``, ``-0x1f``), as ``set`` parses VALUE with both.
+
+    :param token: one word of the command line.
+    """
+    if not token.startswith('-'):
+        return False
+    try:
+        float(token)
+        return True
+    except ValueError:
+        pass
+    try:
+        value = yaml.safe_load(token)
+    except yaml.YAMLError:
+        return False
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _is_unprintable(character):
+    # Cc: C0/C1 controls (ESC, NUL, DEL, ...); Cf: format characters (bidi overrides, zero-width); Cs: a lone
+    # surrogate, which no encoding can print.
+    return unicodedata.category(character) in ('Cc', 'Cf', 'Cs')
+
+
+def printable(text, limit=FIELD_LIMIT):
+    r"""``text`` from another node, made safe for the operator's one line on a terminal.
+
+    Whitespace that is not a space (``\n``, ``\r``, ``\t``, U+2028) becomes a space, so the line stays one
+    line; any other control or format character (ESC, which starts a terminal escape sequence; a bidi
+    override) becomes U+FFFD, so it shows that something was there but does nothing. Text longer than
+    ``limit`` is cut to ``limit`` characters, the last an ellipsis.
+
+    :param text: the text (anything else is made a ``str`` first).
+    :param limit: the most characters returned; None: no cut.
+    """
+    cleaned = ''.join(' ' if character.isspace() else '\ufffd' if _is_unprintable(character) else character
+                      for character in str(text))
+    if limit is not None and len(cleaned) > limit:
+        return cleaned[:limit - 1] + '\N{HORIZONTAL ELLIPSIS}'
+    return cleaned
+
+
 # --- the graph ------------------------------------------------------------------------------------
 
 
 def _node(name):
-    """(path for the service names, name to print) of a node given with or without its leading '/'."""
+    """(path for the service names, name to print) of a node given with or without its leading '/'.
+
+    :raises OperatorError: a name ROS would refuse, with rcl's reason: the service names made of it
+        would otherwise fail deep in rclpy (``../../x`` once gave a traceback).
+    """
+    from rclpy.exceptions import NameValidationException
+    from rclpy.validate_namespace import validate_namespace
+    from rclpy.validate_node_name import validate_node_name
+
     bare = name.strip().lstrip('/')
-    if not bare:
-        raise OperatorError(f'not a node name: {name!r}')
+    try:
+        validate_node_name(bare.rpartition('/')[2])  # its own rules first: the reason most often wanted
+        validate_namespace('/' + bare)  # the whole path: a namespace's rules are the node name's, per token
+    except NameValidationException as error:
+        # Its message is three lines ("Invalid node name: <reason>:", the name, a caret under the fault).
+        reason = str(error).splitlines()[0].rstrip(':').partition(': ')[2] or str(error).splitlines()[0]
+        raise OperatorError(f'invalid node name {name!r}: {reason}') from None
     return '/' + bare, bare
 
 
 def _domain():
     return os.environ.get('ROS_DOMAIN_ID') or '0'
+
+
+def _check_domain():
+    """Refuse a ROS_DOMAIN_ID that the middleware would take badly.
+
+    Above MAX_DOMAIN_ID Fast DDS prints its error on stdout and exit()s; ``-1`` rcl takes for its default,
+    domain 0, silently. Unset or empty is domain 0, as for rcl.
+
+    :raises OperatorError: not a whole number from 0 to MAX_DOMAIN_ID.
+    """
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if text and not (text.isascii() and text.isdigit() and int(text) <= MAX_DOMAIN_ID):
+        raise OperatorError(f'ROS_DOMAIN_ID must be a whole number from 0 to {MAX_DOMAIN_ID}, got '
+                            f'{printable(os.environ["ROS_DOMAIN_ID"])!r}')
 
 
 def _reach(node, action, timeout):
@@ -179,15 +284,15 @@ def _trigger(client, node, service, timeout):
     response = _reach(node or SIM_NODE, lambda: client.trigger(service, timeout), timeout)
     node = node or client.service_provider(service, timeout) or SIM_NODE
     if not response.success:
-        raise OperatorError(f'{node} refused {service}: {response.message}')
-    return f'{node}: {response.message}'
+        raise OperatorError(f'{node} refused {service}: {printable(response.message)}')
+    return f'{node}: {printable(response.message)}'
 
 
 def _set_bool(client, node, service, value, timeout):
     response = _reach(node, lambda: client.set_bool(service, value, timeout), timeout)
     if not response.success:
-        raise OperatorError(f'{node} refused {service} {format_value(value)}: {response.message}')
-    return f'{node}: {response.message}'
+        raise OperatorError(f'{node} refused {service} {format_value(value)}: {printable(response.message)}')
+    return f'{node}: {printable(response.message)}'
 
 
 def _describe(client, path, name, parameters, timeout):
@@ -213,7 +318,7 @@ def _set(client, node_name, parameter, text, timeout):
     except TypeError as error:  # rclpy cannot make a parameter of it
         raise OperatorError(f'{name} {parameter}: cannot send {text!r}: {error}') from None
     if not successful:
-        raise OperatorError(f'{name} refused {parameter} = {format_value(value)}: {reason}')
+        raise OperatorError(f'{name} refused {parameter} = {format_value(value)}: {printable(reason)}')
     return value
 
 
@@ -281,9 +386,11 @@ def _description(node, parameter, descriptor):
         parts.append(f'range [{_number(bounds.from_value)}, {_number(bounds.to_value)}]{step}')
     parts.append('read-only' if descriptor.read_only else 'read-write')
     if descriptor.additional_constraints:
-        parts.append(descriptor.additional_constraints)
+        parts.append(printable(descriptor.additional_constraints, None))
     text = ', '.join(parts)
-    return f'{node} {parameter}: {text}' + (f': {descriptor.description}' if descriptor.description else '')
+    # The node's own documentation: shown whole (some run past FIELD_LIMIT), but without control characters.
+    description = f': {printable(descriptor.description, None)}' if descriptor.description else ''
+    return f'{node} {printable(parameter)}: {text}{description}'
 
 
 def cmd_status(client, arguments):
@@ -356,11 +463,12 @@ def cmd_status(client, arguments):
         name, (_, _, hardware_id, _) = item
         return (LOOP_ORDER.index(hardware_id) if hardware_id in LOOP_ORDER else len(LOOP_ORDER), name)
 
-    parts = []
+    parts = []  # what the nodes sent goes through printable(): a node does not get to write on this terminal
     for name, (level, message, hardware_id, values) in sorted(seen.items(), key=order):
         facts = _facts(hardware_id, values)
-        parts.append(f'{name}: {LEVELS.get(level, level)} {message}' + (f' [{", ".join(facts)}]' if facts else ''))
-    parts += [f'{name}: STALE no diagnostics within {window:g} s' for name in silent]
+        parts.append(f'{printable(name)}: {LEVELS.get(level, printable(level))} {printable(message)}'
+                     + (f' [{", ".join(facts)}]' if facts else ''))
+    parts += [f'{printable(name)}: STALE no diagnostics within {window:g} s' for name in silent]
     readiness = monitor.readiness
     readiness.wheels = _wheels_node({hardware_id for _, _, hardware_id, _ in seen.values()})
     missing = readiness.missing()
@@ -412,13 +520,24 @@ COMMANDS = {
 
 
 class _Parser(argparse.ArgumentParser):
+    """argparse with op's one-line usage errors, and every negative number a value."""
+
     def error(self, message):
         self.exit(2, f'op: {message} (op --help for usage)\n')
+
+    def _parse_optional(self, arg_string):
+        # argparse's own test for a negative number (its _negative_number_matcher) takes -1 and -.5 but not
+        # -1e-3 or -inf, which it reads as unknown options ("set lqr_node fall_angle -inf" was a usage
+        # error). None is argparse's own answer for "-1": a positional (the unit tests hold it to that).
+        if is_negative_number(arg_string):
+            return None
+        return super()._parse_optional(arg_string)
 
 
 def parse_arguments(argv):
     parser = _Parser(prog='op', description="the operator's handle on a running balbot graph",
-                     epilog='Each command prints one line; failures print "op: <reason>" on stderr and exit 1.')
+                     epilog='Each command prints one line; failures print "op: <reason>" on stderr and exit 1 '
+                            '(usage errors, such as a node name ROS would refuse, exit 2).')
     timeout = {'type': float, 'metavar': 'S', 'help': 'wait this long for a service to appear (default 5)'}
     parser.add_argument('--timeout', default=DEFAULT_TIMEOUT, **timeout)
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND', parser_class=_Parser)
@@ -436,19 +555,59 @@ def parse_arguments(argv):
     arguments = parser.parse_args(argv)
     if not arguments.timeout > 0.0:
         parser.error(f'--timeout must be > 0, got {arguments.timeout:g}')
+    if getattr(arguments, 'node', None) is not None:
+        try:  # here, so that a name ROS would refuse is a usage error before any ROS node starts
+            _node(arguments.node)
+        except OperatorError as error:
+            parser.error(str(error))
     return arguments
 
 
+def _claim_stdout():
+    """A stream on the process's stdout for op's own line; file descriptor 1 then goes to stderr.
+
+    Fast DDS logs on std::cout (from a thread of its own, and at exit), and so would any other library
+    that prints: only a line written to the returned stream reaches stdout, so a script that reads
+    ``op get ... 2>/dev/null`` gets the line and nothing else, and the noise stays visible on stderr.
+    This lasts for the rest of the process: main() is a program's entry point, not a library call.
+    """
+    sys.stdout.flush()
+    try:
+        own_line = os.dup(1)
+    except OSError:  # no stdout at all: nothing to keep clean
+        return sys.stdout
+    try:
+        os.dup2(2, 1)
+    except OSError:  # no stderr to send the noise to: leave stdout as it was
+        os.close(own_line)
+        return sys.stdout
+    # backslashreplace: a character the terminal's encoding lacks must not turn the line into a traceback.
+    return open(own_line, 'w', encoding=sys.stdout.encoding or 'utf-8', errors='backslashreplace')
+
+
 def main(argv=None):
-    """Run one operator command; returns the exit status (0, or 1 after printing the reason)."""
+    """Run one operator command; returns the exit status (0, or 1 after printing the reason).
+
+    A usage error exits 2 from within (argparse). From then on file descriptor 1 is stderr (see
+    :func:`_claim_stdout`) for the rest of the process.
+    """
     arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     command, _ = COMMANDS[arguments.command]
+    stdout = _claim_stdout()
     client = None
     try:
+        _check_domain()
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
         from balbot_node.client import GraphClient
 
         try:
+            # Without rclpy's signal handlers Ctrl-C is a KeyboardInterrupt, answered below; with them it shut
+            # the context down under a wait, which then raised RCLError ("context is invalid"): a traceback.
+            # SIGTERM keeps its default, and ends the process.
+            rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
             client = GraphClient('op')
         except Exception as error:  # rclpy's C layer raises RCLError (e.g. a bad ROS_DOMAIN_ID)
             raise OperatorError(f'cannot start a ROS node: {" ".join(str(error).split())}') from None
@@ -464,7 +623,7 @@ def main(argv=None):
             client.close()
         if 'rclpy' in sys.modules:  # imported by GraphClient, possibly initialised
             sys.modules['rclpy'].try_shutdown()
-    print(line, flush=True)
+    print(line, file=stdout, flush=True)
     return 0
 
 
