@@ -27,7 +27,13 @@ The command is a node like any other: it honours ROS_DOMAIN_ID (0 to 232:
 above that the RTPS ports pass 65535, and Fast DDS would print to stdout and
 exit), and discovery stays on this machine
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the environment says
-otherwise. stdout carries op's line and nothing else: the middleware's own
+otherwise. Its data come over UDP, never shared memory
+(FASTDDS_BUILTIN_TRANSPORTS=UDPv4 unless set): a loop writer that opens a
+new reader's shared-memory port waits, inside its publish, for that
+reader's listener, and lqr_node's torque once stopped for 0.33 s at an
+``op status`` (docs/reliability.md, "Observers beside the loop").
+
+stdout carries op's line and nothing else: the middleware's own
 output (Fast DDS logs on stdout) is sent to stderr, so ``op get ... 2>/dev/null``
 in a script reads just the line.
 
@@ -69,6 +75,8 @@ from balbot_node.errors import GraphError, OperatorError
 
 __all__ = ['main', 'parse_arguments', 'parse_value', 'format_value', 'printable', 'is_negative_number']
 
+#: Fast DDS's builtin transports for op's participant: UDP alone (see main).
+OBSERVER_TRANSPORTS = 'UDPv4'
 DEFAULT_TIMEOUT = 5.0  # s for a service to appear, and again for its answer
 # RTPS maps domain d to UDP ports from 7400 + 250 d: above 232 they pass 65535, and Fast DDS then prints to
 # stdout and exit()s the process from C++, before op can say why.
@@ -593,6 +601,10 @@ def main(argv=None):
     """
     arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # Over UDP only, so that the loop's writers never open a shared-memory port for op's readers: opening one
+    # waits out the new reader's listener, up to a third of a second, inside lqr_node's publish
+    # (docs/reliability.md, "Observers beside the loop"). FASTDDS_BUILTIN_TRANSPORTS set by the caller wins.
+    os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', OBSERVER_TRANSPORTS)
     command, _ = COMMANDS[arguments.command]
     stdout = _claim_stdout()
     client = None
