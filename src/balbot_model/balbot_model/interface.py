@@ -28,6 +28,7 @@ miss a fault report.
 """
 
 __all__ = [
+    'NODE_NAMES',
     'WHEEL_JOINTS', 'STATE_JOINTS',
     'TOPIC_IMU_RAW', 'TOPIC_JOINT_STATES', 'TOPIC_STATE', 'TOPIC_IMU_FILTERED', 'TOPIC_WHEEL_TORQUE',
     'TOPIC_SIM_STATE', 'TOPIC_DIAGNOSTICS',
@@ -39,6 +40,11 @@ __all__ = [
     'QOS_SENSOR_DATA', 'QOS_SENSOR_STREAM', 'STREAM_DEPTH', 'QOS_DIAGNOSTICS',
     'joint_values', 'stamp_ns',
 ]
+
+#: Every balbot node's own name (what it gives ``Node.__init__``), as the robot file's ``/**/<node>`` sections
+#: name them; a section naming none of these reaches no balbot node (:mod:`balbot_node.params_files`).
+NODE_NAMES = ('sim_node', 'emulator_node', 'kalman_node', 'lqr_node', 'recorder', 'imu_node', 'encoder_node',
+              'qik_node', 'viz_node')
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 STATE_JOINTS = ('wheel', 'pitch')

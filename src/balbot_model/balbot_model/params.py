@@ -17,7 +17,10 @@ Three sets ship with the package (see :func:`available_sets`):
 
 Loading rejects unknown keys, wrong or missing units, and non-physical values
 (non-positive masses and lengths, efficiencies outside (0, 1], ...), with an
-error that names the file and the field.
+error that names the file and the field. A file that is not a regular file
+or is over :data:`balbot_model.file_limits.FILE_SIZE_LIMIT` (1 MiB; a set is
+about 3 kB) is refused unread: a node's ``parameter_set: /dev/zero`` once
+read until a MemoryError (issue 30).
 """
 
 import math
@@ -28,6 +31,7 @@ from pathlib import Path
 import yaml
 
 from balbot_model.com import body_from_head_and_shaft
+from balbot_model.file_limits import FileRefusedError, read_bytes
 from balbot_model.units import to_si
 
 INERTIA_CONVENTIONS = ('com', 'paper_eq28')
@@ -269,11 +273,16 @@ def load(name_or_path, overrides=None):
 
 
 def load_document(name_or_path):
-    """(path, raw YAML document) of a parameter set, not yet validated."""
+    """(path, raw YAML document) of a parameter set, not yet validated.
+
+    A parameter names the file, so it is read with a size limit (:func:`balbot_model.file_limits.read_bytes`).
+    """
     text = str(name_or_path)
     path = Path(text) if text.endswith(('.yaml', '.yml')) or '/' in text else set_path(text)
     try:
-        return path, yaml.safe_load(path.read_text())
+        return path, yaml.safe_load(read_bytes(path, what='parameter set'))
+    except FileRefusedError as error:  # the message names the path and the limit already
+        raise ParameterError(str(error)) from error
     except OSError as error:
         raise ParameterError(f'{path}: cannot read: {error}') from error
     except yaml.YAMLError as error:

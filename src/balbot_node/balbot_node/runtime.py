@@ -5,6 +5,14 @@ One runner, so that every node behaves the same at its edges:
 - a bad ``--params-file`` (missing, unreadable, not YAML) or a bad parameter
   ends the node with one line naming the problem and exit status 1, never a
   traceback;
+- so does a ``--params-file`` over 1 MiB or not a regular file, refused
+  before rcl's parser sees it (:func:`balbot_node.params_files.check_params_files`:
+  that parser took 11.6 min of full CPU on 50 MB, deaf to SIGINT);
+- once the node is built, what rcl applies silently is said, one WARN line
+  each on the node's log: a params file's section that names no balbot node,
+  a parameter of the node's own section that it does not declare, a ``-p``
+  that the file's node section overrides
+  (:func:`balbot_node.params_files.parameter_warnings`, which says which wins);
 - SIGINT/SIGTERM end the spin between two callbacks
   (:mod:`balbot_model.shutdown`), then ``release(node)`` runs with the
   context still alive (zero torque, motors coasted, ports closed), then the
@@ -32,6 +40,15 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
         a bad configuration (the recorder's BagError: an output path that exists).
     :returns: never; exits with status 0, or 1 after a bad start.
     """
+    from balbot_node.params_files import check_params_files
+
+    # What rcl will parse: rclpy.init reads sys.argv only when it is given no arguments.
+    argv = sys.argv if args is None else args
+    try:
+        check_params_files(argv)  # before rclpy is even imported: a refused file costs no start-up time
+    except ValueError as error:
+        sys.exit(f'{name}: cannot start: {_one_line(error)}')
+
     import rclpy
     from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
@@ -52,6 +69,7 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
     status = 0
     try:
         node = factory()
+        _warn_about_parameters(node, argv)  # before the freeze, which collects what the check left behind
         freeze_start_up_objects()
         spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -87,6 +105,17 @@ def _init(rclpy, args):
     finally:
         if get_logger_level('rcl') == LoggingSeverity.FATAL:
             set_logger_level('rcl', level)
+
+
+def _warn_about_parameters(node, argv):
+    """One WARN on the node's log for each thing :func:`~balbot_node.params_files.parameter_warnings` finds."""
+    from balbot_node.params_files import parameter_arguments, parameter_warnings
+
+    if not parameter_arguments(argv):
+        return  # nothing to look at (and a test's stand-in node need not be an rclpy one)
+    logger = node.get_logger()
+    for message in parameter_warnings(argv, node.get_fully_qualified_name(), node.has_parameter):
+        logger.warning(message)
 
 
 def _one_line(error):

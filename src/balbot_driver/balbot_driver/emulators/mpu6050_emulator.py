@@ -36,6 +36,7 @@ import time
 import yaml
 
 from balbot_driver import mpu6050 as reg
+from balbot_model.file_limits import read_bytes
 
 REGISTER_COUNT = 128
 
@@ -95,9 +96,12 @@ class Mpu6050Emulator:
 
     @classmethod
     def from_scenario(cls, path):
-        """An emulator from a YAML file of constructor arguments."""
-        with open(path) as stream:
-            arguments = yaml.safe_load(stream) or {}
+        """An emulator from a YAML file of constructor arguments.
+
+        imu_node's ``emulator_scenario`` parameter names the file, so it is read with the size limit every
+        file a parameter names has (:mod:`balbot_model.file_limits`): a ValueError names the path and the limit.
+        """
+        arguments = yaml.safe_load(read_bytes(path, what='emulator scenario')) or {}
         return cls(**arguments)
 
     def reset(self):
