@@ -47,9 +47,9 @@ Log time is the receive time on the node's clock, read in the
 subscription callback. With ``use_sim_time`` false (the default) that clock
 is the system clock, and the callback reads it with :func:`time.time_ns`
 (the same ``CLOCK_REALTIME``, ~3 µs cheaper per message than
-``get_clock().now()``); with ``use_sim_time`` true, at start or set later,
-it reads the ROS clock (``/clock``), as ``ros2 bag record --use-sim-time``
-does.
+``get_clock().now()``); with ``use_sim_time`` true (fixed at start-up, as on
+every balbot node: :mod:`balbot_node.sim_time`) it reads the ROS clock
+(``/clock``), as ``ros2 bag record --use-sim-time`` does.
 """
 
 import importlib

@@ -13,6 +13,9 @@ One runner, so that every node behaves the same at its edges:
   a parameter of the node's own section that it does not declare, a ``-p``
   that the file's node section overrides
   (:func:`balbot_node.params_files.parameter_warnings`, which says which wins);
+- ``use_sim_time`` is fixed at start-up (a run-time change is refused with
+  the reason), and a node on ``/clock`` that hears none within 2 s says so
+  (:mod:`balbot_node.sim_time`);
 - SIGINT/SIGTERM end the spin between two callbacks
   (:mod:`balbot_model.shutdown`), then ``release(node)`` runs with the
   context still alive (zero torque, motors coasted, ports closed), then the
@@ -56,6 +59,7 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
 
     from balbot_model.realtime import freeze_start_up_objects
     from balbot_model.shutdown import exit_when_stop_stalls, spin_until_stopped, stop_on_signals
+    from balbot_node.sim_time import guard_sim_time
 
     try:
         _init(rclpy, args)
@@ -70,6 +74,7 @@ def run_node(name, factory, args=None, release=None, start_errors=()):
     try:
         node = factory()
         _warn_about_parameters(node, argv)  # before the freeze, which collects what the check left behind
+        guard_sim_time(node)
         freeze_start_up_objects()
         spin_until_stopped(EventsExecutor(), node, rclpy.ok)
     except (KeyboardInterrupt, ExternalShutdownException):
