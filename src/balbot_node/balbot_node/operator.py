@@ -27,11 +27,11 @@ The command is a node like any other: it honours ROS_DOMAIN_ID (0 to 232:
 above that the RTPS ports pass 65535, and Fast DDS would print to stdout and
 exit), and discovery stays on this machine
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the environment says
-otherwise. Its data come over UDP, never shared memory
-(FASTDDS_BUILTIN_TRANSPORTS=UDPv4 unless set): a loop writer that opens a
-new reader's shared-memory port waits, inside its publish, for that
-reader's listener, and lqr_node's torque once stopped for 0.33 s at an
-``op status`` (docs/reliability.md, "Observers beside the loop").
+otherwise. Its data come over loopback UDP, never shared memory
+(:func:`observe_over_udp`): a loop writer that opens a new reader's
+shared-memory port waits, inside its publish, for that reader's listener,
+and lqr_node's torque once stopped for 0.33 s at an ``op status``
+(docs/reliability.md, "Observers beside the loop").
 
 stdout carries op's line and nothing else: the middleware's own
 output (Fast DDS logs on stdout) is sent to stderr, so ``op get ... 2>/dev/null``
@@ -73,10 +73,9 @@ from balbot_model import interface
 from balbot_model.health import ERROR, OK, STALE, WARN
 from balbot_node.errors import GraphError, OperatorError
 
-__all__ = ['main', 'parse_arguments', 'parse_value', 'format_value', 'printable', 'is_negative_number']
+__all__ = ['main', 'observe_over_udp', 'parse_arguments', 'parse_value', 'format_value', 'printable',
+           'is_negative_number']
 
-#: Fast DDS's builtin transports for op's participant: UDP alone (see main).
-OBSERVER_TRANSPORTS = 'UDPv4'
 DEFAULT_TIMEOUT = 5.0  # s for a service to appear, and again for its answer
 # RTPS maps domain d to UDP ports from 7400 + 250 d: above 232 they pass 65535, and Fast DDS then prints to
 # stdout and exit()s the process from C++, before op can say why.
@@ -593,6 +592,24 @@ def _claim_stdout():
     return open(own_line, 'w', encoding=sys.stdout.encoding or 'utf-8', errors='backslashreplace')
 
 
+def observe_over_udp(environment):
+    """Set ``environment`` up for an observer of the loop: discovery on this machine, data over loopback UDP.
+
+    Discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set). Under
+    LOCALHOST, and without a Fast DDS profile of the caller's, op takes balbot_bringup's
+    ``config/fastdds_observer.xml`` (UDP on 127.0.0.1 alone) with the range SUBNET that makes rmw_fastrtps
+    apply a profile's transports: the whitelist keeps the traffic on the machine. A caller's own profile or
+    range is left alone.
+    """
+    from balbot_node.share import bringup_file
+
+    environment.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    local = environment['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    if local and 'FASTRTPS_DEFAULT_PROFILES_FILE' not in environment:
+        environment['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(bringup_file('config', 'fastdds_observer.xml'))
+        environment['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
+
+
 def main(argv=None):
     """Run one operator command; returns the exit status (0, or 1 after printing the reason).
 
@@ -600,11 +617,7 @@ def main(argv=None):
     :func:`_claim_stdout`) for the rest of the process.
     """
     arguments = parse_arguments(sys.argv[1:] if argv is None else argv)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    # Over UDP only, so that the loop's writers never open a shared-memory port for op's readers: opening one
-    # waits out the new reader's listener, up to a third of a second, inside lqr_node's publish
-    # (docs/reliability.md, "Observers beside the loop"). FASTDDS_BUILTIN_TRANSPORTS set by the caller wins.
-    os.environ.setdefault('FASTDDS_BUILTIN_TRANSPORTS', OBSERVER_TRANSPORTS)
+    observe_over_udp(os.environ)
     command, _ = COMMANDS[arguments.command]
     stdout = _claim_stdout()
     client = None

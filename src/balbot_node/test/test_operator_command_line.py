@@ -6,6 +6,7 @@ The commands themselves, run as a user runs them, are tests/integration/test_ope
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -155,3 +156,19 @@ def test_only_ops_own_line_reaches_stdout():
     assert result.returncode == 0, result.stderr
     assert result.stdout == b'the line \\u2026\n'
     assert result.stderr.splitlines() == [b'noise on fd 1', b'noise on sys.stdout']
+
+
+def test_op_observes_over_loopback_udp_unless_the_caller_chose_a_profile_or_a_range():
+    """Over shared memory, each op status once stalled lqr_node's publish for 0.33 s (docs/reliability.md)."""
+    from balbot_node.operator import observe_over_udp
+
+    environment = {}
+    observe_over_udp(environment)
+    assert environment['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'  # what makes rmw_fastrtps apply the profile
+    profile = Path(environment['FASTRTPS_DEFAULT_PROFILES_FILE'])
+    assert profile.name == 'fastdds_observer.xml' and '<address>127.0.0.1</address>' in profile.read_text()
+    assert '<useBuiltinTransports>false</useBuiltinTransports>' in profile.read_text()
+    for chosen in ({'FASTRTPS_DEFAULT_PROFILES_FILE': 'mine.xml'}, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}):
+        environment = dict(chosen)
+        observe_over_udp(environment)
+        assert environment.items() >= chosen.items() and 'fastdds_observer' not in str(environment)
