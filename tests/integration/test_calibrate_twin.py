@@ -16,8 +16,8 @@ import pytest
 from sensor_msgs.msg import Imu, JointState
 
 from balbot_analysis.calibrate import main as calibrate_main
-from balbot_model import params
-from harness import wait_until
+from balbot_model import interface, params
+from harness import wait_for_count, watch_diagnostics
 
 RECORD = 20.0  # s of held IMU samples (the twin's time): 4000 at 200 Hz
 TILT = 3.0  # deg, the angle the twin is held at
@@ -25,10 +25,6 @@ TILT = 3.0  # deg, the angle the twin is held at
 # The statistics depend on the 4000 samples, not on the wall time they took.
 SPEED = 4.0
 ROBOT = params.load('mr_struggles_v1_1')
-
-
-def stamp_ns(message):
-    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
 def test_calibrate_recovers_the_twins_imu_noise(nodes, probe, tmp_path):
@@ -43,13 +39,13 @@ def test_calibrate_recovers_the_twins_imu_noise(nodes, probe, tmp_path):
         params={'hold_time': -1.0, 'seed': 11, 'initial_state': [0.0, math.radians(TILT), 0.0, 0.0],
                 'real_time_factor': SPEED},
     )
+    watch_diagnostics(probe)
     probe.wait_for('imu/data_raw', 1, timeout=30)
-
-    def recorded_long_enough():
-        received = probe.received('imu/data_raw')
-        return stamp_ns(received[-1][1]) - stamp_ns(received[0][1]) > (RECORD + 1.0) * 1e9
-
-    wait_until(recorded_long_enough, RECORD / SPEED + 30, f'{RECORD + 1.0} s of imu/data_raw')
+    # The recorder's own count, not the probe's: the recorder joins the topic up to a discovery period
+    # later than the probe, and at 4x that once cost the bag 0.7 s of the twin's time (19.3 of 20 s).
+    wanted = int((RECORD + 1.0) * 200)
+    wait_for_count(probe, 'recorder', f'{interface.KEY_RECORDED_MESSAGES}/imu/data_raw', wanted,
+                   timeout=RECORD / SPEED + 30)
     sim.stop()
     assert recorder.stop(signal.SIGINT) == 0, recorder.output()
 

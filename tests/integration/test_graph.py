@@ -133,7 +133,9 @@ def test_a_stalled_reader_loses_no_sample_of_a_burst(nodes, probe):
         time.sleep(0.005)
 
     # The burst goes on from the last paced stamp: a longer gap (max_sample_gap) would restart the filter.
-    burst_stamps = [seconds + (k + 1) * 0.001 for k in range(BURST)]
+    # 5 ms apart, as a 200 Hz sensor samples them: kalman_node rejects samples closer than half that
+    # (min_sample_spacing), which only a second writer can send.
+    burst_stamps = [seconds + (k + 1) * 0.005 for k in range(BURST)]
 
     def missing(topic):
         have = stamps(topic)

@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 CHILD = """
-import gc, json
+import gc, json, types
 import balbot_model.shutdown as shutdown
 from balbot_node.runtime import run_node
 
@@ -17,7 +17,13 @@ def spin(executor, node, context_ok):
     seen['walked_when_spinning'] = len(gc.get_objects())
 
 
-class Node:
+class Node:  # what run_node asks of a node besides the spin: balbot_node.sim_time's guard, the teardown
+    def add_on_set_parameters_callback(self, callback):
+        seen['guarded'] = True
+
+    def get_parameter(self, name):
+        return types.SimpleNamespace(value=False)
+
     def destroy_node(self):
         seen['destroyed'] = True
 
