@@ -298,6 +298,8 @@ def test_qik_watchdog_stops_the_motors_when_the_node_dies(nodes, probe, qik_emul
     node = start_qik(nodes, emulator)
     torque = SteadyPublisher(probe, JointState, 'wheel_torque', lambda: joint_message('effort', 0.01, 0.01), 100)
     wait_until(lambda: driven(emulator), what='motors driven')
+    with emulator.lock:  # a timeout before the first command (a slow start) set the bit already: start afresh
+        emulator.error_history = 0
     node.kill()  # SIGKILL: no coast, no brake from the node
     killed = time.monotonic()
     wait_until(lambda: emulator.error_history & 0x80, timeout=2.0, what='Qik serial timeout')
