@@ -41,18 +41,24 @@ def longest_intervals(stamps_ns, count=2):
     return [(round(gap / 1e6, 1), round((start - stamps[0]) / 1e6)) for gap, start in intervals]
 
 
-def one_start(graph, rate, seconds):
+def record_write_times(client):
+    """{topic: [DDS write time, ns]} of every ``state`` and ``wheel_torque``, filled as ``client`` receives them."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from balbot_node.client import GraphClient, wait_until
-
-    client = GraphClient('bench_join')
     writes = {interface.TOPIC_STATE: [], interface.TOPIC_WHEEL_TORQUE: []}
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
     for topic, stamps in writes.items():
         client.node.create_subscription(JointState, topic, lambda _, info, s=stamps: s.append(info['source_timestamp']),
                                         qos, raw=True)
+    return writes
+
+
+def one_start(graph, rate, seconds):
+    from balbot_node.client import GraphClient, wait_until
+
+    client = GraphClient('bench_join')
+    writes = record_write_times(client)
     scratch = tempfile.TemporaryDirectory(prefix='bench_join_')
     processes = GRAPHS[graph](rate, scratch=scratch.name)
     try:

@@ -41,6 +41,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_join import longest_intervals, record_write_times
 from bench_loop import start_twin, stop_graph
 from machine import machine_description
 
@@ -102,8 +103,9 @@ def run_observer(kind, scratch, index, environment):
 
 
 def longest_interval_ms(stamps_ns):
-    stamps = sorted(stamps_ns)
-    return round(max((b - a for a, b in zip(stamps, stamps[1:], strict=False)), default=0) / 1e6, 1)
+    """The longest interval between consecutive write times [ms], 0 for fewer than two."""
+    longest = longest_intervals(stamps_ns, count=1)
+    return longest[0][0] if longest else 0.0
 
 
 def run(arguments):
@@ -116,11 +118,8 @@ def run(arguments):
     from balbot_node.share import bringup_file
 
     client = GraphClient('bench_observers')
-    writes = {interface.TOPIC_STATE: [], interface.TOPIC_WHEEL_TORQUE: []}
+    writes = record_write_times(client)
     deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-    for topic, stamps in writes.items():
-        client.node.create_subscription(JointState, topic, lambda _, info, s=stamps: s.append(info['source_timestamp']),
-                                        deep, raw=True)
     pitch, estimate = [0.0], [0.0]  # the twin's and the estimator's newest θ [rad]
     client.node.create_subscription(JointState, interface.TOPIC_SIM_STATE,
                                     lambda message: pitch.__setitem__(0, message.position[1]), deep)
