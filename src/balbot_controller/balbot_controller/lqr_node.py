@@ -159,7 +159,8 @@ class LqrNode(Node):
             return  # not an answer: the bridge goes on from the last good state
         self.last_theta = state[1]
         self.states += 1
-        if not self.controller.armed and not (self.controller.fallen and not was_fallen):
+        just_fell = self.controller.fallen and not was_fallen
+        if not self.controller.armed and not just_fell:
             return  # disarmed: silent (the fall's own state still gets its zero, below)
         self.publish_torque(output.torque, message.header.stamp)  # first: the wheels wait for it, not the books
         now = self.now()
@@ -169,7 +170,7 @@ class LqrNode(Node):
             self.watchdog_timer.timer_period_ns = self.late_period_ns
         self.watchdog_timer.reset()
         self.latency.add(now - (message.header.stamp.sec + message.header.stamp.nanosec * 1e-9))
-        if self.controller.fallen and not was_fallen:
+        if just_fell:
             self.get_logger().error(f'fall detected at theta = {state[1]:.3f} rad: disarmed until re-enabled')
         self.outputs += 1
         self.saturated += output.saturated
