@@ -368,11 +368,11 @@ def wait_for_loop(client, processes):
 
     :raises NotReadyError: naming the missing link, after ``STARTUP_TIMEOUT``.
     """
-    from balbot_analysis.recording import BALBOT_TOPICS
+    from balbot_analysis.recording import twin_topics
     from balbot_node.readiness import LoopReadiness, ReadinessMonitor
 
     # With the recorder (main_job), released once it records every topic, as twin_demo does.
-    recorded = [client.resolve(topic) for topic in BALBOT_TOPICS] if 'recorder' in processes else []
+    recorded = [client.resolve(topic) for topic in twin_topics()] if 'recorder' in processes else []
     monitor = ReadinessMonitor(client, readiness=LoopReadiness(recorded=recorded))
     try:
         monitor.wait(STARTUP_TIMEOUT, list(processes.values()))

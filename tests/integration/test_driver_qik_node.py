@@ -120,6 +120,7 @@ def test_exact_bytes_for_torques_and_eeprom_written_only_when_different(nodes, p
     expected = (left, sign * right) if node_params.get('left_motor', 'M0') == 'M0' else (sign * right, left)
     assert expected == speeds  # the hand-computed numbers in CONFIGURATIONS
 
+    probe.subscribe('motor_voltage', JointState)
     node = start_qik(nodes, emulator, back_emf_feedforward=True, **node_params)
     speed = SteadyPublisher(probe, JointState, 'joint_states', lambda: joint_message('velocity', 0.0, 10.0), 50)
     torque = SteadyPublisher(probe, JointState, 'wheel_torque', lambda: joint_message('effort', 0.01, -0.03), 100)
@@ -128,6 +129,12 @@ def test_exact_bytes_for_torques_and_eeprom_written_only_when_different(nodes, p
     assert frames(*data_bytes) in bytes(emulator.raw_received)
     assert emulator.eeprom_writes == writes
     assert emulator.parameters[1:] == [node_params.get('pwm_mode', 1), 1, 1]
+    # What it wrote, as each wheel's terminal voltage in its forward sense: the quantized duty of the battery.
+    volts = [left / full_scale * BATTERY_VOLTAGE, right / full_scale * BATTERY_VOLTAGE]
+    written = wait_until(lambda: next((m for _, m in reversed(probe.received('motor_voltage'))
+                                       if list(m.name) == WHEELS and m.effort[0] != 0.0), None),
+                         what='motor_voltage of a driven command')
+    assert list(written.effort) == pytest.approx(volts, abs=1e-12)
     torque.stop()
     speed.stop()
     assert node.stop() == 0

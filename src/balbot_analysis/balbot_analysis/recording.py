@@ -30,7 +30,16 @@ from balbot_model.health import Health
 BALBOT_TOPICS = (
     interface.TOPIC_IMU_RAW, interface.TOPIC_JOINT_STATES, interface.TOPIC_STATE, interface.TOPIC_IMU_FILTERED,
     interface.TOPIC_WHEEL_TORQUE, interface.TOPIC_SIM_STATE, interface.TOPIC_DIAGNOSTICS,
+    interface.TOPIC_EXCITATION, interface.TOPIC_MOTOR_VOLTAGE,
 )
+#: Of those, the ones only the robot's graph has (qik_node writes the motors' voltages; the twin has no motors
+#: to write to): a twin's recording is complete without them.
+ROBOT_ONLY_TOPICS = (interface.TOPIC_MOTOR_VOLTAGE,)
+
+
+def twin_topics():
+    """The topics a recording of the twin's graph holds: :data:`BALBOT_TOPICS` less :data:`ROBOT_ONLY_TOPICS`."""
+    return tuple(topic for topic in BALBOT_TOPICS if topic not in ROBOT_ONLY_TOPICS)
 
 
 def default_output_path(now=None):

@@ -22,11 +22,19 @@ link; the wheels link is qik_node's: it drove the zero answers to the Qik),
 and lets go. ``--emulator-parameter-set`` makes the emulated robot another
 robot than the one the nodes believe.
 
+With ``--excitation`` the run is an identification experiment instead of
+a push (docs/analysis.md, "Identify the robot"): ``--settle`` seconds after
+the release, lqr_node's ``excite`` adds its PRBS torque for
+``--excitation-duration`` seconds while the robot balances, and the demo
+stops once that has ended; the bag then holds ``excitation`` (and, on the
+emulated robot, ``motor_voltage``) for ``balbot_analysis.identify``.
+
 The last line of the summary says whether the robot balanced; the demo
 exits 1 when it fell or did not settle (``summary.json``'s ``outcome``).
 
     python -m balbot_bringup.twin_demo [--duration 12] [--tilt-deg 3] [--push-force 0.15] [--output DIR]
                                        [--emulated-robot [--emulator-parameter-set NAME|PATH]]
+                                       [--excitation [--excitation-duration 30] [--settle 3]]
 """
 
 import argparse
@@ -56,9 +64,17 @@ def parse_arguments(argv):
                         help="the robot's graph (drivers, estimator, controller) on an emulated robot")
     parser.add_argument('--emulator-parameter-set', metavar='NAME|PATH',
                         help='with --emulated-robot: the parameter set the emulated robot is (default: the nodes\')')
+    parser.add_argument('--excitation', action='store_true',
+                        help="an identification experiment instead of the push: lqr_node's excite PRBS")
+    parser.add_argument('--excitation-duration', type=float, default=30.0,
+                        help='with --excitation: its length [s] (default %(default)s)')
+    parser.add_argument('--settle', type=float, default=3.0,
+                        help='with --excitation: seconds from the release to its start (default %(default)s)')
     arguments = parser.parse_args(argv)
     if arguments.emulator_parameter_set and not arguments.emulated_robot:
         parser.error('--emulator-parameter-set needs --emulated-robot')
+    if not (1.0 <= arguments.excitation_duration <= 600.0):
+        parser.error('--excitation-duration must be 1-600 s (lqr_node\'s excitation_duration range)')
     return arguments
 
 
@@ -84,7 +100,7 @@ def launch_arguments(arguments, bag, emulator_dir=None):
 
 def run_twin(arguments):
     """Run the graph; returns the bag path."""
-    from balbot_analysis.recording import BALBOT_TOPICS
+    from balbot_analysis.recording import BALBOT_TOPICS, twin_topics
     from balbot_bringup import launch_file
     from balbot_bringup.launch_runner import Launch
     from balbot_model import interface
@@ -107,7 +123,7 @@ def run_twin(arguments):
         nodes = launch.start()
         # Released only once the recorder records every topic: balbot_node.readiness, link 5. On the robot's
         # graph lqr_node starts disarmed, and is armed below, as one arms the robot once the rest is ready.
-        recorded = [client.resolve(topic) for topic in BALBOT_TOPICS]
+        recorded = [client.resolve(topic) for topic in (BALBOT_TOPICS if arguments.emulated_robot else twin_topics())]
         readiness = LoopReadiness(wheels=interface.HARDWARE_DRIVE, recorded=recorded, armed=False) \
             if arguments.emulated_robot else LoopReadiness(recorded=recorded)
         monitor = ReadinessMonitor(client, readiness=readiness)
@@ -123,15 +139,34 @@ def run_twin(arguments):
         monitor.wait_live()  # let go while the loop runs, not inside a stall of the host
         monitor.close()
         print(f'[twin] {client.trigger(interface.SERVICE_SIM_RELEASE).message}', flush=True)
-        time.sleep(arguments.push_at)  # the twin runs on its own: nothing to wait for but the clock
-        print(f'[twin] push: {client.trigger(interface.SERVICE_SIM_PUSH).message}', flush=True)
-        time.sleep(max(0.0, arguments.duration - arguments.push_at))
+        if arguments.excitation:
+            excite(client, arguments)
+        else:
+            time.sleep(arguments.push_at)  # the twin runs on its own: nothing to wait for but the clock
+            print(f'[twin] push: {client.trigger(interface.SERVICE_SIM_PUSH).message}', flush=True)
+            time.sleep(max(0.0, arguments.duration - arguments.push_at))
     finally:
         client.close()
         launch.stop()  # the last started first: the recorder, started first, stops last
         if emulator_dir is not None:
             shutil.rmtree(emulator_dir, ignore_errors=True)
     return bag
+
+
+def excite(client, arguments):
+    """The identification experiment: settle, excite for its duration, and a second to end on."""
+    from balbot_model import interface
+
+    time.sleep(arguments.settle)
+    for name, successful, reason in client.set_parameters('lqr_node', {
+            'excitation_duration': float(arguments.excitation_duration)}):
+        if not successful:
+            raise RuntimeError(f'lqr_node refused {name}: {reason}')
+    started = client.trigger(interface.SERVICE_EXCITE)
+    if not started.success:
+        raise RuntimeError(f'lqr_node refused the excitation: {started.message}')
+    print(f'[twin] {started.message}', flush=True)
+    time.sleep(arguments.excitation_duration + 1.0)  # it ends by itself; the robot balances on meanwhile
 
 
 def main(argv=None):

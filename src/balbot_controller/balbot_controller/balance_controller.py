@@ -58,8 +58,8 @@ class BalanceController:
     def detect_fall(self, state):
         return abs(state[THETA]) > self.fall_angle
 
-    def compute(self, state):
-        """τ0 for state x = [φ, θ, φ̇, θ̇]."""
+    def compute(self, state, added=0.0):
+        """τ0 for state x = [φ, θ, φ̇, θ̇]: −Kx + ``added`` (an excitation [N·m]), saturated."""
         state = np.asarray(state, dtype=float)
         if not np.all(np.isfinite(state)):
             return ControlOutput(0.0, False, 'state_not_finite')
@@ -70,6 +70,6 @@ class BalanceController:
             return ControlOutput(0.0, False, 'fallen')
         if not self.armed:
             return ControlOutput(0.0, False, 'disarmed')
-        wanted = -float(self.gain @ state)
+        wanted = -float(self.gain @ state) + added
         torque = min(max(wanted, -self.max_torque), self.max_torque)
         return ControlOutput(torque, torque != wanted, '')

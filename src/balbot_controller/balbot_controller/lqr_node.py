@@ -24,6 +24,12 @@ Safety:
   second lqr_node started by mistake once answered every state with a zero,
   halving the gain of the armed one; the wheel nodes' own command timeouts
   stop the motors of a silent controller;
+- an identification experiment (``excite``, std_srvs/Trigger; armed only)
+  adds a known PRBS torque (:mod:`balbot_controller.excitation`:
+  ``excitation_amplitude``, ``excitation_band``, ``excitation_duration``,
+  read when it starts) to −Kx before the saturation, and publishes what it
+  added on ``excitation``, stamped like the torque. It ends after its
+  duration, on disarm and on a fall;
 - a gap in ``state`` is bridged (:mod:`balbot_controller.watchdog`): the
   last torque is held for ``state_timeout``, ramped to zero over
   ``ramp_time``, then zero; while the gap lasts, the torque is re-sent every
@@ -50,9 +56,10 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
 from balbot_controller.balance_controller import DEFAULT_FALL_ANGLE, BalanceController
+from balbot_controller.excitation import Excitation
 from balbot_controller.lqr_design import WeightError, design_lqr
 from balbot_controller.watchdog import GapBridge
 from balbot_model import interface, params
@@ -105,6 +112,17 @@ class LqrNode(Node):
                        's', self.period, 1.0)
         ramp = declare('ramp_time', 6 * self.period, 'then ramped to zero over this', 's', 0.0, 1.0)
         autostart = declare('autostart', False, 'arm at start-up instead of waiting for enable')
+        # The experiment's settings, read when excite starts one; at most half the stall torque, so that the
+        # controller keeps at least as much to balance with as the excitation takes.
+        declare('excitation_amplitude', min(0.005, stall / 2), 'identification PRBS: added total torque',
+                'N*m', 1e-4, stall / 2, read_only=False)
+        declare('excitation_band', 10.0, 'identification PRBS: flat (-3 dB) up to', 'Hz', 0.5,
+                0.4 / self.period, read_only=False)
+        declare('excitation_duration', 30.0, 'identification PRBS: length', 's', 1.0, 600.0, read_only=False)
+        declare('excitation_seed', 1, 'identification PRBS: which stretch of the sequence', '', 0, 2**31 - 1,
+                read_only=False)
+        self.excitation = None  # the running experiment's Excitation, else None
+        self.excitation_runs = 0
         design = design_lqr(self.model, weights, input_weight)
         self.weights = (list(weights), input_weight)
         self.controller = BalanceController(design.gain, max_torque, fall_angle)
@@ -126,12 +144,16 @@ class LqrNode(Node):
         # Built once; an output writes its stamp and efforts into the bytes (balbot_node.cdr_output)
         self.torque_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), effort=[0.0, 0.0]),
                                       [*STAMP_FIELDS, 'effort'])
+        self.excitation_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), effort=[0.0, 0.0]),
+                                          [*STAMP_FIELDS, 'effort'])
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
         self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
+        self.excitation_pub = self.create_publisher(JointState, interface.TOPIC_EXCITATION, SENSOR_DATA)
         create_cdr_subscription(self, JointState, interface.TOPIC_STATE, self.on_state, SENSOR_STREAM,
                                 lambda reason: self.health.reject(f'state_{reason}'))
         self.create_service(SetBool, interface.SERVICE_ENABLE, self.on_enable)
+        self.create_service(Trigger, interface.SERVICE_EXCITE, self.on_excite)
         self.add_on_set_parameters_callback(self.on_set_parameters)
         self.writers = WriterWatch(self, self.health, [interface.TOPIC_STATE, interface.TOPIC_WHEEL_TORQUE])
         # Restarted by every state, so it fires only when a state is LATE_FACTOR periods late, never on time;
@@ -153,7 +175,9 @@ class LqrNode(Node):
         positions, velocities = coordinates
         state = positions + velocities  # [φ, θ, φ̇, θ̇]
         was_fallen = self.controller.fallen
-        output = self.controller.compute(state)
+        stamp = message.header.stamp
+        added = self.excitation_at(stamp.sec + stamp.nanosec * 1e-9)
+        output = self.controller.compute(state, added)
         if output.reason == 'state_not_finite':
             self.health.reject('state_not_finite')
             return  # not an answer: the bridge goes on from the last good state
@@ -162,7 +186,13 @@ class LqrNode(Node):
         just_fell = self.controller.fallen and not was_fallen
         if not self.controller.armed and not just_fell:
             return  # disarmed: silent (the fall's own state still gets its zero, below)
-        self.publish_torque(output.torque, message.header.stamp)  # first: the wheels wait for it, not the books
+        self.publish_torque(output.torque, stamp)  # first: the wheels wait for it, not the books
+        if self.excitation is not None:
+            if self.controller.armed:
+                self.excitation_pub.publish(self.excitation_cdr.pack(stamp.sec, stamp.nanosec,
+                                                                     (added / 2.0, added / 2.0)))
+            else:
+                self.end_excitation('the robot fell')
         now = self.now()
         self.bridge.feed(now, output.torque)
         if self.in_gap:  # the gap is over: back to firing only when a state is late
@@ -219,9 +249,43 @@ class LqrNode(Node):
         else:
             self.controller.disarm()
             self.publish_zero()
+            if self.excitation is not None:
+                self.end_excitation('disarmed')
             response.message = 'disarmed'
         response.success = True
         return response
+
+    def on_excite(self, request, response):
+        """Start an identification experiment with the excitation_* parameters, if armed and none runs."""
+        if not self.controller.armed:
+            response.success, response.message = False, 'not armed: enable the controller (and let it balance) first'
+        elif self.excitation is not None:
+            response.success, response.message = False, 'an excitation is running already'
+        else:
+            value = {name: self.get_parameter(f'excitation_{name}').value
+                     for name in ('amplitude', 'band', 'duration', 'seed')}
+            self.excitation = Excitation(**value)  # the parameters' ranges make it valid
+            self.excitation_runs += 1
+            response.success = True
+            response.message = (f"excitation: PRBS +-{value['amplitude']:g} N*m up to {value['band']:g} Hz for "
+                                f"{value['duration']:g} s")
+            self.get_logger().info(response.message)
+        return response
+
+    def excitation_at(self, now):
+        """The running experiment's torque at state time ``now`` [s] (it starts at its first state), else 0."""
+        if self.excitation is None:
+            return 0.0
+        if not self.excitation.running:
+            self.excitation.begin(now)
+        added = self.excitation.value(now)
+        if not self.excitation.running:
+            self.end_excitation('done')
+        return added
+
+    def end_excitation(self, why):
+        self.excitation = None
+        self.get_logger().info(f'excitation ended: {why}')
 
     def arming_refusal(self):
         """Why arming now would be unsafe, or None: the robot lies fallen, or a loop topic has two writers."""
@@ -268,6 +332,8 @@ class LqrNode(Node):
         self.health.record(interface.KEY_FALLEN, self.controller.fallen)
         self.health.record('gain', np.round(self.controller.gain, 4).tolist())
         self.health.record('states', self.states)
+        self.health.record('excitation', self.excitation is not None)
+        self.health.record('excitation_runs', self.excitation_runs)
         self.health.record('outputs', self.outputs)
         self.health.record('saturated_share', self.saturated / self.outputs if self.outputs else 0.0)
         self.health.record('state_gaps', self.state_gaps)

@@ -5,7 +5,12 @@ effort [N·m] per wheel, names ``left_wheel_joint``/``right_wheel_joint``)
 and ``joint_states`` (each wheel's rate relative to the body [rad/s], for
 the back-EMF feedforward). Each torque becomes a voltage through
 :class:`balbot_model.motor.GearedMotor` and a signed 8-bit (or 7-bit) duty
-of ``battery_voltage``. Publishes ``diagnostics`` at 1 Hz.
+of ``battery_voltage``. Publishes ``diagnostics`` at 1 Hz, and after every
+speed or brake command written, ``motor_voltage`` (JointState, effort per
+wheel): the terminal voltage that command sets, the quantized duty times
+``battery_voltage`` in the wheel's forward sense, stamped at the end of the
+write. It is what the motors were driven with, for identification
+(:mod:`balbot_analysis.identify`).
 
 Start-up, again after every reconnect: autobaud byte 0xAA, firmware version
 query (a clear error if nothing answers), configuration parameters read and
@@ -62,6 +67,7 @@ from balbot_model.health import WARN, Health
 from balbot_model.interface import WHEEL_JOINTS, joint_values
 from balbot_model.latency import LatencyHistogram
 from balbot_node.cdr_input import create_cdr_subscription
+from balbot_node.cdr_output import STAMP_FIELDS, CdrTemplate
 from balbot_node.command_sources import CommandSourceWatch
 from balbot_node.diagnostics import DiagnosticsPublisher
 from balbot_node.qos import SENSOR_DATA
@@ -172,6 +178,9 @@ class QikNode(Node):
                                         (interface.TOPIC_STATE, self.on_state, 'state')):
             create_cdr_subscription(self, JointState, topic, callback, SENSOR_DATA,
                                     lambda reason, stream=stream: self.health.reject(f'{stream}_{reason}'))
+        self.voltage_pub = self.create_publisher(JointState, interface.TOPIC_MOTOR_VOLTAGE, SENSOR_DATA)
+        self.voltage_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), effort=[0.0, 0.0]),
+                                       [*STAMP_FIELDS, 'effort'])
         self.health.record('port', port)
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: Qik 2s9v1',
                                                 interface.HARDWARE_DRIVE, lambda: self.latency.record(self.health))
@@ -346,6 +355,7 @@ class QikNode(Node):
 
     def drive(self, speeds, now):
         self.qik.set_speeds(speeds)
+        self.publish_voltages(speeds)
         self.motors_driven = any(speeds)
         self.health.record('motor_speeds_m0_m1', f'{speeds[0]} {speeds[1]}')
         self._note_rest(now)
@@ -356,9 +366,18 @@ class QikNode(Node):
             self.stale_stops += 1
             self.health.record('stops', self.stale_stops)
         self.qik.set_speeds((0, 0))
+        self.publish_voltages((0, 0))
         self.motors_driven = False
         self.health.record('motor_speeds_m0_m1', '0 0')
         self._note_rest(now)
+
+    def publish_voltages(self, speeds):
+        """``motor_voltage`` for Qik speeds (M0, M1) just written: per wheel, in its forward sense [V]."""
+        full_scale = qp.max_speed(self.pwm_mode)
+        voltages = [self.signs[wheel] * speeds[self.motor_index[wheel]] / full_scale
+                    * self.drives[wheel].battery_voltage for wheel in WHEEL_JOINTS]
+        stamp = self.get_clock().now().nanoseconds
+        self.voltage_pub.publish(self.voltage_cdr.pack(stamp // 1_000_000_000, stamp % 1_000_000_000, voltages))
 
     def _note_rest(self, now):
         """Follow rest and driving; driving after RESTART_AFTER_REST at rest restarts the latency figures."""

@@ -31,8 +31,9 @@ __all__ = [
     'NODE_NAMES',
     'WHEEL_JOINTS', 'STATE_JOINTS',
     'TOPIC_IMU_RAW', 'TOPIC_JOINT_STATES', 'TOPIC_STATE', 'TOPIC_IMU_FILTERED', 'TOPIC_WHEEL_TORQUE',
-    'TOPIC_SIM_STATE', 'TOPIC_DIAGNOSTICS',
-    'SERVICE_ENABLE', 'SERVICE_ESTIMATOR_RESET', 'SERVICE_SIM_RESET', 'SERVICE_SIM_RELEASE', 'SERVICE_SIM_PUSH',
+    'TOPIC_SIM_STATE', 'TOPIC_DIAGNOSTICS', 'TOPIC_EXCITATION', 'TOPIC_MOTOR_VOLTAGE',
+    'SERVICE_ENABLE', 'SERVICE_EXCITE', 'SERVICE_ESTIMATOR_RESET', 'SERVICE_SIM_RESET', 'SERVICE_SIM_RELEASE',
+    'SERVICE_SIM_PUSH',
     'HARDWARE_SIM', 'HARDWARE_ESTIMATOR', 'HARDWARE_CONTROLLER', 'HARDWARE_DRIVE', 'HARDWARE_RECORDER',
     'KEY_CALIBRATING', 'KEY_ARMED', 'KEY_FALLEN', 'KEY_HELD', 'KEY_ANSWERED_COMMANDS', 'KEY_REALTIME',
     'KEY_LATENCY_P50', 'KEY_LATENCY_P99', 'KEY_LATENCY_MAX', 'KEY_LATENCY_SAMPLES', 'KEY_PUBLISH_STALLS',
@@ -56,8 +57,14 @@ TOPIC_IMU_FILTERED = 'imu/data'
 TOPIC_WHEEL_TORQUE = 'wheel_torque'
 TOPIC_SIM_STATE = 'sim/state'
 TOPIC_DIAGNOSTICS = 'diagnostics'
+# For identification (balbot_analysis.identify): what lqr_node added to each wheel's torque during an experiment
+# [N·m], stamped as the torque it went into; what qik_node wrote to the motors, each wheel's terminal voltage in
+# its forward sense [V], stamped at the write. Both JointState with WHEEL_JOINTS' efforts.
+TOPIC_EXCITATION = 'excitation'
+TOPIC_MOTOR_VOLTAGE = 'motor_voltage'
 
 SERVICE_ENABLE = 'enable'  # std_srvs/SetBool, lqr_node
+SERVICE_EXCITE = 'excite'  # std_srvs/Trigger, lqr_node: start an identification experiment (armed only)
 SERVICE_ESTIMATOR_RESET = 'reset'  # std_srvs/Trigger, kalman_node
 SERVICE_SIM_RESET = 'sim/reset'  # std_srvs/Trigger, sim_node
 SERVICE_SIM_RELEASE = 'sim/release'

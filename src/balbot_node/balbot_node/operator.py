@@ -7,6 +7,7 @@ things an operator needs of ``ros2 service call``, ``ros2 param`` and
     op release | reset            sim/release, sim/reset (sim_node's, or the emulated robot's)
     op push [FORCE_N]             set its push_force (if given), then sim/push
     op enable | disable           lqr_node's enable (std_srvs/SetBool true / false)
+    op excite                     lqr_node's excite: an identification experiment (armed only)
     op estimator-reset            kalman_node's reset
     op status                     one line: every node's diagnostics and whether the loop is ready
     op get NODE PARAM             NODE PARAM = VALUE
@@ -358,6 +359,10 @@ def cmd_disable(client, arguments):
     return _set_bool(client, CONTROLLER_NODE, interface.SERVICE_ENABLE, False, arguments.timeout)
 
 
+def cmd_excite(client, arguments):
+    return _trigger(client, CONTROLLER_NODE, interface.SERVICE_EXCITE, arguments.timeout)
+
+
 def cmd_estimator_reset(client, arguments):
     return _trigger(client, ESTIMATOR_NODE, interface.SERVICE_ESTIMATOR_RESET, arguments.timeout)
 
@@ -515,6 +520,7 @@ COMMANDS = {
     'push': (cmd_push, f'push the twin ({interface.SERVICE_SIM_PUSH}), with FORCE_N as push_force if given'),
     'enable': (cmd_enable, f"arm {CONTROLLER_NODE} (and clear a fall latch)"),
     'disable': (cmd_disable, f'disarm {CONTROLLER_NODE}: zero torque'),
+    'excite': (cmd_excite, f"start {CONTROLLER_NODE}'s identification experiment (armed only; excitation_*)"),
     'estimator-reset': (cmd_estimator_reset, f"restart {ESTIMATOR_NODE}'s filter (and its gyro calibration)"),
     'status': (cmd_status, 'one line: every node on diagnostics, and whether the loop is ready'),
     'get': (cmd_get, 'print NODE PARAM = VALUE'),
