@@ -98,8 +98,12 @@ def test_not_yaml_is_rejected(tmp_path):
         params.load(path)
 
 
-def test_the_perturbed_set_is_the_robot_with_its_com_and_resistance_off():
+def test_the_perturbed_set_is_issue_26s_mismatched_robot():
     built, perturbed = params.load('mr_struggles_v1_1'), params.load('mr_struggles_v1_1_perturbed')
     assert perturbed.body.com_height == pytest.approx(1.2 * built.body.com_height)
+    assert perturbed.body.body_inertia == pytest.approx(1.2 * built.body.body_inertia, rel=1e-5)
     assert perturbed.motor.terminal_resistance == pytest.approx(1.3 * built.motor.terminal_resistance)
-    assert perturbed.body.body_inertia == built.body.body_inertia and perturbed.body.mass == built.body.mass
+    assert perturbed.body.rolling_damping == pytest.approx(3 * built.body.rolling_damping)
+    assert perturbed.body.bearing_damping == built.body.bearing_damping  # x3 made the shipped controller fall
+    assert perturbed.drive.actuator_time_constant == pytest.approx(0.008)
+    assert perturbed.body.mass == built.body.mass and perturbed.body.wheel_radius == built.body.wheel_radius

@@ -145,12 +145,14 @@ class MotorDrivenTwin(Twin):
     """The twin driven as the robot's motors are: by terminal voltage, not by torque.
 
     Each wheel's motor takes a terminal voltage (the motor controller's duty times the battery), or
-    None while its bridge is open (coasting: no current). Its armature current follows
+    None while its bridge is open (coasting: no current). The voltage reaches the motor through a
+    first-order lag of ``drive.actuator_time_constant``: what the paper's Simulink lag stands for
+    (§6.3), everything between a command and the torque that the motor model leaves out, here in
+    volts so that the motor's own limits stay exact. Its armature current follows
     L_a di/dt = V − back-EMF − R_a i at the wheel's speed relative to the body
     (:meth:`GearedMotor.current_step`), and the torque at the wheel is η·N·k_t·i. Voltages and
     torques are in each wheel's forward sense: how a motor is mounted is the caller's wiring. The
-    controller's ``drive.torque_limit`` and ``actuator_time_constant`` play no part: on the robot
-    they are not physics.
+    controller's ``drive.torque_limit`` plays no part: on the robot it is not physics.
 
     The model is planar: the two wheels' torques add, and the yaw their difference would cause
     is not modelled.
@@ -159,9 +161,15 @@ class MotorDrivenTwin(Twin):
     def reset(self):
         super().reset()
         self.currents = [0.0] * self.robot.motor.count  # armature current per wheel [A]
+        self.voltages = [0.0] * self.robot.motor.count  # lagged terminal voltage per wheel [V]
 
     def drive(self, voltages, dt):
         speed = float(self.relative_wheel_speed())
-        self.currents = [0.0 if voltage is None else self.motor.current_step(current, voltage, speed, dt)
-                         for current, voltage in zip(self.currents, voltages, strict=True)]
+        tau = self.robot.drive.actuator_time_constant
+        blend = 1.0 if tau <= 0.0 else 1.0 - math.exp(-dt / tau)
+        # An open bridge carries no current whatever the lag held; it starts again from 0 V.
+        self.voltages = [0.0 if voltage is None else old + blend * (voltage - old)
+                         for old, voltage in zip(self.voltages, voltages, strict=True)]
+        self.currents = [0.0 if voltage is None else self.motor.current_step(current, lagged, speed, dt)
+                         for current, voltage, lagged in zip(self.currents, voltages, self.voltages, strict=True)]
         return [self.motor.torque_from_current(current) for current in self.currents]

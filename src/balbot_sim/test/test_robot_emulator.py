@@ -99,14 +99,29 @@ def test_the_stalled_motor_draws_the_datasheet_stall_current_and_gives_its_torqu
     qik(emulator).set_speeds((255, 255))
     wait_for_voltages(emulator, [BATTERY, BATTERY])
 
-    def settled():  # L/R = 37 µs: one physics step after the voltage came on
+    def settled():  # the set's 5 ms lag of the voltage, then L/R = 37 µs: within 1e-9 after ~0.11 s
         emulator.sync(time.monotonic())
-        return emulator.twin.time > 0.002 and emulator.twin.currents[0] == pytest.approx(STALL_CURRENT, rel=1e-9)
+        return (emulator.twin.currents == pytest.approx([STALL_CURRENT] * 2, rel=1e-9)
+                and emulator.twin.applied.tolist() == pytest.approx([STALL_TORQUE] * 2, rel=1e-9))
 
-    wait_until(settled, 2.0, lambda: f'the stall current; currents {emulator.twin.currents}')
+    wait_until(settled, 5.0, lambda: f'the stall current; currents {emulator.twin.currents}')
     np.testing.assert_allclose(emulator.twin.currents, [STALL_CURRENT] * 2, rtol=1e-9)
     assert STALL_CURRENT == pytest.approx(0.72, abs=0.01)
     np.testing.assert_allclose(emulator.twin.applied, [STALL_TORQUE] * 2, rtol=1e-9)
+
+
+def test_the_terminal_voltage_reaches_the_motor_through_the_sets_actuator_lag():
+    """The paper's first-order actuator lag (§6.3), here on the voltage: 1 - 1/e of a step after one time constant."""
+    twin = MotorDrivenTwin(ROBOT, [0.0] * 4)  # held: the wheels stand still, so no back-EMF
+    tau = ROBOT.drive.actuator_time_constant
+    steps = round(tau / twin.physics_step)
+    for _ in range(steps):
+        twin.step([BATTERY, BATTERY])
+    assert twin.voltages == pytest.approx([BATTERY * (1 - math.exp(-1.0))] * 2, rel=1e-12)
+    # L/R = 37 µs behind the lagged voltage: the current is that voltage's stall current within 1 %
+    assert twin.currents == pytest.approx([twin.voltages[0] / ROBOT.motor.terminal_resistance] * 2, rel=0.01)
+    twin.step([None, BATTERY])  # an open bridge: no current, and the lag starts again from 0 V
+    assert twin.currents[0] == 0.0 and twin.voltages[0] == 0.0
 
 
 def test_a_free_wheel_spins_up_to_the_datasheet_no_load_speed():
