@@ -18,6 +18,9 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>          <!-- robustness: the tolerances and the robot file -->
+  <exec_depend>python3-dask</exec_depend>         <!-- robustness: the Monte-Carlo study on a cluster -->
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

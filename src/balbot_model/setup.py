@@ -12,10 +12,13 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/parameter_sets', glob('balbot_model/parameter_sets/*.yaml')),
+        # Tolerances of a set (balbot_controller.robustness): a subfolder, so that they are no parameter set.
+        ('share/' + package_name + '/parameter_sets/tolerances',
+         glob('balbot_model/parameter_sets/tolerances/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
-    package_data={package_name: ['parameter_sets/*.yaml']},
+    package_data={package_name: ['parameter_sets/*.yaml', 'parameter_sets/tolerances/*.yaml']},
     maintainer='balbot maintainers',
     maintainer_email='maintainers@balbot.dev',
     description=(
