@@ -16,7 +16,9 @@ node logs each as one WARN):
   whose parameters reach nobody;
 - a parameter in one of this node's own sections (those that match it, wildcards left out) that the node
   did not declare: a misspelt or retired name, which rclpy ignores;
-- a ``-p name:=value`` that a params file's section overrides (below).
+- a ``-p name:=value`` that a params file's section overrides (below);
+- a later params file's value that an earlier file's section overrides: with the robot file first, a file of
+  one's own given after it with ``/**: {x: ...}`` loses to the robot file's ``/**/<node>`` section.
 
 A node warns about its own sections and about the sections no balbot node has, never about another balbot
 node's section or about the wildcard ones (``/**`` holds ``parameter_set``, which the recorder does not
@@ -336,12 +338,24 @@ def _section_messages(path, entries, node_name, declared, node_names):
 
 
 def _override_messages(rules, node_name):
-    """A message for each ``-p`` rule of this node that a params file's entry overrides."""
+    """A message for each ``-p`` rule of this node that a params file's entry overrides, and for each entry of a
+    later params file that an earlier file's entry overrides (a later file looks as if it should win)."""
     winners = winning_rules(rules, node_name)
+    place = {id(rule): k for k, rule in enumerate(rules)}
     messages = []
     for rule in rules:
         winner = winners.get(rule.name)
-        if not rule.is_override or not matches(rule.section, node_name) or winner is None or winner.is_override:
+        if winner is None or winner is rule or not matches(rule.section, node_name):
+            continue
+        if not rule.is_override:
+            if not winner.is_override and winner.origin != rule.origin and place[id(rule)] > place[id(winner)]:
+                messages.append(f"{rule.origin}: section '{rule.section}' ({rule.name}: {rule.value!r}) is "
+                                f"overridden by the earlier {winner.origin}, section '{winner.section}' "
+                                f"({rule.name}: {winner.value!r}): rcl applies section '{winner.section}' after "
+                                f"'{rule.section}' (sections in the order they first appear), whichever file "
+                                'comes last')
+            continue
+        if winner.is_override:
             continue
         if winner.section == rule.section:
             why = 'it comes later on the command line'

@@ -155,6 +155,22 @@ def test_a_shadowed_override_is_said_once_with_the_section_that_wins(tmp_path):
     ]
 
 
+def test_a_later_file_overridden_by_an_earlier_files_section_is_said_once(tmp_path):
+    robot, mine = tmp_path / 'robot.yaml', tmp_path / 'mine.yaml'
+    robot.write_text(ROBOT)
+    mine.write_text('/**:\n  ros__parameters:\n    x: 7\n    parameter_set: paper_a1\n')
+    argv = ['--ros-args', '--params-file', str(robot), '--params-file', str(mine)]
+    assert parameter_warnings(argv, '/demo_node', declared('x', 'parameter_set')) == [
+        f"{mine}: section '/**' (x: 7) is overridden by the earlier {robot}, section '/**/demo_node' (x: 2): "
+        "rcl applies section '/**/demo_node' after '/**' (sections in the order they first appear), whichever "
+        'file comes last',
+    ]  # parameter_set: the same section, the later value: mine wins, nothing to say
+    assert winning_rules([*read_params_file(robot),
+                          *read_params_file(mine)], '/demo_node')['parameter_set'].value == 'paper_a1'
+    argv = ['--ros-args', '--params-file', str(mine), '--params-file', str(robot)]  # mine first: expected to lose
+    assert parameter_warnings(argv, '/demo_node', declared('x', 'parameter_set')) == []
+
+
 def test_nothing_is_said_about_the_robot_file_alone(tmp_path):
     path = tmp_path / 'robot.yaml'
     path.write_text(ROBOT)
