@@ -76,6 +76,7 @@ from balbot_node.parameters import declare_parameter
 from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
+from balbot_node.timed_publish import TimedPublisher
 from balbot_node.writer_watch import WriterWatch, loop_writer_faults
 
 default_max_torque = stall_limited_torque  # the max_torque default and upper bound [N·m]
@@ -137,8 +138,6 @@ class LqrNode(Node):
         self.saturated = 0
         self.state_gaps = 0
         self.bridged_outputs = 0
-        self.publish_stalls = 0
-        self.longest_publish = 0.0  # of the stalled publishes [s]
         self.in_gap = False  # the watchdog is bridging a gap in state
         self.last_theta = None  # θ of the last finite state [rad]: arming is refused while it is fallen
         # Built once; an output writes its stamp and efforts into the bytes (balbot_node.cdr_output)
@@ -149,6 +148,7 @@ class LqrNode(Node):
         self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
 
         self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
+        self.torque_out = TimedPublisher(self.torque_pub, self.period, self.get_logger())
         self.excitation_pub = self.create_publisher(JointState, interface.TOPIC_EXCITATION, SENSOR_DATA)
         create_cdr_subscription(self, JointState, interface.TOPIC_STATE, self.on_state, SENSOR_STREAM,
                                 lambda reason: self.health.reject(f'state_{reason}'))
@@ -207,14 +207,7 @@ class LqrNode(Node):
 
     def publish_torque(self, torque, stamp):
         half = torque / 2.0
-        started = time.monotonic()
-        self.torque_pub.publish(self.torque_cdr.pack(stamp.sec, stamp.nanosec, (half, half)))
-        took = time.monotonic() - started
-        if took > self.period:
-            self.publish_stalls += 1
-            self.longest_publish = max(self.longest_publish, took)
-            self.get_logger().warning(f'publishing {interface.TOPIC_WHEEL_TORQUE} took {took:.3f} s: the '
-                                      'middleware held the loop')
+        self.torque_out.publish(self.torque_cdr.pack(stamp.sec, stamp.nanosec, (half, half)))
 
     def publish_zero(self):
         self.bridge.cut()
@@ -338,8 +331,7 @@ class LqrNode(Node):
         self.health.record('saturated_share', self.saturated / self.outputs if self.outputs else 0.0)
         self.health.record('state_gaps', self.state_gaps)
         self.health.record('bridged_outputs', self.bridged_outputs)
-        self.health.record(interface.KEY_PUBLISH_STALLS, self.publish_stalls)
-        self.health.record(interface.KEY_LONGEST_PUBLISH, self.longest_publish)
+        self.torque_out.record(self.health)
         self.latency.record(self.health)
 
 

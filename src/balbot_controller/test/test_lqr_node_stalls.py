@@ -28,9 +28,10 @@ def lqr(monkeypatch):
     if not rclpy.ok():
         rclpy.init()
     from balbot_controller import lqr_node
+    from balbot_node import timed_publish
 
     clock = FakeMonotonic()
-    monkeypatch.setattr(lqr_node.time, 'monotonic', clock)
+    monkeypatch.setattr(timed_publish.time, 'monotonic', clock)
     node, sent = lqr_node.LqrNode(), []
     node.controller.arm()  # autostart is off by default
     node.publish_takes = 0.0

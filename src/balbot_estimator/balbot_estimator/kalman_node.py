@@ -18,7 +18,10 @@ sample as ``imu_oversize`` and ``wheels_oversize``, undecoded.
 An input silent for longer than ``max_sample_gap`` is named: an ERROR
 "no imu/data_raw for 0.31 s" once it was heard (a WARN while it is awaited
 after start-up), logged once and published at once, not at the next
-second's diagnostics (:mod:`balbot_model.input_silence`).
+second's diagnostics (:mod:`balbot_model.input_silence`). A ``state``
+publish that the middleware held longer than a control period is counted
+and logged (``publish_stalls``, ``longest_publish``:
+:mod:`balbot_node.timed_publish`), as lqr_node counts its torques'.
 
 All parameters are read at start-up only (read-only; a run-time change is
 refused with that reason). ``resync_angle`` and ``resync_time`` re-initialise
@@ -48,6 +51,7 @@ from balbot_node.parameters import declare_parameter
 from balbot_node.qos import SENSOR_DATA, SENSOR_STREAM
 from balbot_node.runtime import run_node
 from balbot_node.scheduling import declare_realtime
+from balbot_node.timed_publish import TimedPublisher
 from balbot_node.writer_watch import WriterWatch
 
 UNESTIMATED_VARIANCE = math.pi**2
@@ -116,6 +120,7 @@ class KalmanNode(Node):
         self.frame_templates = {}  # frame_id -> (state, imu/data) templates, oldest first
 
         self.state_pub = self.create_publisher(JointState, interface.TOPIC_STATE, SENSOR_DATA)
+        self.state_out = TimedPublisher(self.state_pub, robot.controller.control_period, self.get_logger())
         self.imu_pub = self.create_publisher(Imu, interface.TOPIC_IMU_FILTERED, SENSOR_DATA)
         create_cdr_subscription(self, Imu, interface.TOPIC_IMU_RAW, self.on_imu, SENSOR_STREAM,
                                 lambda reason: self.health.reject(f'imu_{reason}'))
@@ -170,7 +175,7 @@ class KalmanNode(Node):
             return
         state_cdr, imu_cdr = self.templates(message.header.frame_id)
         stamp = message.header.stamp
-        self.state_pub.publish(state_cdr.pack(stamp.sec, stamp.nanosec, (estimate.phi, estimate.theta),
+        self.state_out.publish(state_cdr.pack(stamp.sec, stamp.nanosec, (estimate.phi, estimate.theta),
                                               (estimate.phi_dot, estimate.theta_dot)))
         if self.imu_pub.get_subscription_count() > 0:
             self.imu_pub.publish(self.filtered_imu(imu_cdr, message, estimate))
@@ -228,6 +233,7 @@ class KalmanNode(Node):
         self.health.record('stream_resyncs', resyncs)
         self.health.record(interface.KEY_CALIBRATING, self.estimator.calibrating)
         self.health.record('states_published', self.published)
+        self.state_out.record(self.health)
         self.health.record('tilt_resyncs', self.estimator.resyncs)
         self.health.record('tilt_disagreement_max', self.estimator.take_disagreement_max())
         self.health.record('gyro_bias', self.estimator.kalman.bias)
