@@ -21,6 +21,7 @@ setup(
             'recorder_node = balbot_analysis.recorder_node:main',
             'analyze = balbot_analysis.analyze:main',
             'calibrate = balbot_analysis.calibrate:main',
+            'identify = balbot_analysis.identify:main',
             'recover = balbot_analysis.recover:main',
             'viz_node = balbot_analysis.viz_node:main',
         ],
