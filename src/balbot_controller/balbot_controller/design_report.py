@@ -1,6 +1,14 @@
-"""The paper's design, recomputed: Table 3, §4's ranks, poles, eq. 1-3, Fig. 12.
+"""The paper's design, recomputed: Table 3, §4's ranks, poles, eq. 1-3, Fig. 12; or the design for a set.
 
 Run ``design_report`` (installed) or ``python -m balbot_controller.design_report``.
+
+With ``--parameter-set NAME|PATH`` (a shipped set, or one that
+``balbot_analysis.identify`` wrote) it prints instead the design lqr_node
+makes at start-up from that set with the weights it runs (the robot file's,
+:func:`~balbot_controller.lqr_design.shipped_gain`): K, the open- and
+closed-loop poles, and, beside them, the design from ``--against`` (default
+``mr_struggles_v1_1``), so that a redesign shows what it changes. To run it,
+start the nodes with ``parameter_set:=`` that file.
 
 Table 3 sweeps the head/shaft split of the ``paper_a1`` body at a constant
 m = 513.3 g. Its last row prints m2 = 500.0 g next to m1 = 0.0 g; with
@@ -15,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from balbot_controller.lqr_design import design_lqr
+from balbot_controller.lqr_design import design_lqr, shipped_gain
 from balbot_model import params
 from balbot_model.dynamics import WheeledPendulum
 from balbot_model.linearization import controllability_rank, linearize, observability_rank
@@ -110,11 +118,37 @@ def plot_free_response(rows, path):
     plt.close(figure)
 
 
+def print_set_design(robot, against, out=print):
+    """The design lqr_node makes for ``robot`` (and for ``against``), with the weights it runs."""
+    out(f"lqr_node's design (u = -Kx) for {robot.name}, against {against.name}")
+    for which in (robot, against):
+        gain, weights = shipped_gain(which)
+        model = linearize(WheeledPendulum(which.body))
+        closed = np.linalg.eigvals(model.A - model.B @ gain.reshape(1, 4))
+        out(f'  {which.name} ({which.source})')
+        out(f"    L = {which.body.com_height * 1e3:.2f} mm, I = {which.body.body_inertia * 1e7:.1f} g*cm^2, "
+            f"lag {which.drive.actuator_time_constant * 1e3:.2f} ms; weights Q = {weights['state_weights']}, "
+            f"R = {weights['input_weight']:g} ({weights['from']})")
+        out(f"    K = [{'  '.join(f'{v:9.5f}' for v in gain)}]")
+        out(f'    open:   {format_poles(np.linalg.eigvals(model.A))}')
+        out(f'    closed: {format_poles(closed)}')
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--figure', type=Path, default=Path('out/fig12_free_response.png'),
                         help='where to write the Fig. 12-style PNG (default: %(default)s)')
+    parser.add_argument('--parameter-set', metavar='NAME|PATH',
+                        help="instead of the paper's Table 3: lqr_node's design for this set")
+    parser.add_argument('--against', metavar='NAME|PATH', default='mr_struggles_v1_1',
+                        help='with --parameter-set: the set to compare with (default %(default)s)')
     args = parser.parse_args(argv)
+    if args.parameter_set:
+        try:
+            print_set_design(params.load(args.parameter_set), params.load(args.against))
+        except params.ParameterError as error:
+            parser.exit(2, f'design_report: {error}\n')
+        return
     rows = [sweep_row(m2) for m2 in TABLE3_SHAFT_MASSES_G]
     print_report(rows)
     plot_free_response(rows, args.figure)

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+import yaml
 
 
 class WeightError(ValueError):
@@ -78,3 +79,49 @@ def design_lqr(linear_model, state_weights=(1.0, 1.0, 1.0, 1.0), input_weight=1.
     if not np.all(np.real(poles) < 0.0):
         raise WeightError(f'weights give an unstable closed loop (poles {poles})')
     return LqrDesign(gain=K, riccati=np.asarray(S), closed_loop_poles=poles)
+
+
+def robot_file_lqr_weights():
+    """(state_weights, input_weight) of lqr_node in the robot file (config/balbot.yaml), or None if not set."""
+    from balbot_node.share import robot_file  # here: only the default weight source needs balbot_node
+
+    document = yaml.safe_load(robot_file().read_text())
+    node = (document.get('/**/lqr_node') or {}).get('ros__parameters', {})
+    if 'state_weights' not in node and 'input_weight' not in node:
+        return None
+    return node.get('state_weights'), node.get('input_weight')
+
+
+def shipped_gain(nominal, weights='robot-file'):
+    """K (u = −Kx) of the controller the robot runs, and the weights it was designed with.
+
+    lqr_node designs ``design_lqr(linearize(WheeledPendulum(robot.body)),
+    state_weights, input_weight)`` on its parameter set, with the weights of
+    its ROS parameters; their defaults are the set's ``controller`` weights
+    (Q = I, R = 1, eq. 35-36), and the robot file overrides them with weights
+    tuned for the motors (docs/paper.md: Q = I asks for ~100× the torque
+    they give and never settles).
+
+    :param nominal: the nominal :class:`~balbot_model.params.RobotParameters`.
+    :param weights: ``'robot-file'`` (what lqr_node runs on the robot and the
+        twin; falls back to the set's where the robot file sets none) or
+        ``'parameter-set'`` (the set's own, as region_of_attraction's "paper
+        design").
+    :returns: (gain shape (4,), dict of the weights and where they came from).
+    """
+    state_weights, input_weight = nominal.controller.state_weights, nominal.controller.input_weight
+    origin = 'parameter set (controller.state_weights, controller.input_weight)'
+    if weights == 'robot-file':
+        found = robot_file_lqr_weights()
+        if found is not None:
+            state_weights = found[0] if found[0] is not None else state_weights
+            input_weight = found[1] if found[1] is not None else input_weight
+            origin = 'robot file (config/balbot.yaml, lqr_node)'
+    elif weights != 'parameter-set':
+        raise ValueError(f"weights must be 'robot-file' or 'parameter-set', got {weights!r}")
+    from balbot_model.dynamics import WheeledPendulum  # here: lqr_node designs from its own linear model
+    from balbot_model.linearization import linearize
+
+    design = design_lqr(linearize(WheeledPendulum(nominal.body)), state_weights, float(input_weight))
+    return design.gain, {'state_weights': [float(w) for w in state_weights], 'input_weight': float(input_weight),
+                         'from': origin}

@@ -37,16 +37,13 @@ import uuid
 from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
 
-from balbot_controller.lqr_design import WeightError, design_lqr
+from balbot_controller.lqr_design import WeightError, shipped_gain
 from balbot_controller.recovery import OUTCOME_NAMES, RECOVERED, RecoveryCriterion
 from balbot_controller.stacked_sim import simulate_robots
 from balbot_controller.tolerances import ToleranceError, load_tolerances, shipped_tolerances_path
 from balbot_model import params
 from balbot_model.batch_sim import DEFAULT_PHYSICS_STEP
-from balbot_model.dynamics import WheeledPendulum
-from balbot_model.linearization import linearize
 
 __all__ = [
     'CHUNK_SIMULATIONS',
@@ -62,9 +59,7 @@ __all__ = [
     'plot_study',
     'run_chunk',
     'run_study',
-    'shipped_gain',
     'summarize',
-    'robot_file_lqr_weights',
     'tercile_sensitivity',
     'text_report',
     'tilt_label',
@@ -92,49 +87,6 @@ SENSITIVITY_DEFINITION = (
 
 # ----------------------------------------------------------------------------------------------------
 # The controller
-
-
-def robot_file_lqr_weights():
-    """(state_weights, input_weight) of lqr_node in the robot file (config/balbot.yaml), or None if not set."""
-    from balbot_node.share import robot_file  # here: only the default weight source needs balbot_node
-
-    document = yaml.safe_load(robot_file().read_text())
-    node = (document.get('/**/lqr_node') or {}).get('ros__parameters', {})
-    if 'state_weights' not in node and 'input_weight' not in node:
-        return None
-    return node.get('state_weights'), node.get('input_weight')
-
-
-def shipped_gain(nominal, weights='robot-file'):
-    """K (u = −Kx) of the controller the robot runs, and the weights it was designed with.
-
-    lqr_node designs ``design_lqr(linearize(WheeledPendulum(robot.body)),
-    state_weights, input_weight)`` on its parameter set, with the weights of
-    its ROS parameters; their defaults are the set's ``controller`` weights
-    (Q = I, R = 1, eq. 35-36), and the robot file overrides them with weights
-    tuned for the motors (docs/paper.md: Q = I asks for ~100× the torque
-    they give and never settles).
-
-    :param nominal: the nominal :class:`~balbot_model.params.RobotParameters`.
-    :param weights: ``'robot-file'`` (what lqr_node runs on the robot and the
-        twin; falls back to the set's where the robot file sets none) or
-        ``'parameter-set'`` (the set's own, as region_of_attraction's "paper
-        design").
-    :returns: (gain shape (4,), dict of the weights and where they came from).
-    """
-    state_weights, input_weight = nominal.controller.state_weights, nominal.controller.input_weight
-    origin = 'parameter set (controller.state_weights, controller.input_weight)'
-    if weights == 'robot-file':
-        found = robot_file_lqr_weights()
-        if found is not None:
-            state_weights = found[0] if found[0] is not None else state_weights
-            input_weight = found[1] if found[1] is not None else input_weight
-            origin = 'robot file (config/balbot.yaml, lqr_node)'
-    elif weights != 'parameter-set':
-        raise ValueError(f"weights must be 'robot-file' or 'parameter-set', got {weights!r}")
-    design = design_lqr(linearize(WheeledPendulum(nominal.body)), state_weights, float(input_weight))
-    return design.gain, {'state_weights': [float(w) for w in state_weights], 'input_weight': float(input_weight),
-                         'from': origin}
 
 
 # ----------------------------------------------------------------------------------------------------

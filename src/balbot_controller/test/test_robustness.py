@@ -12,6 +12,7 @@ from scipy.stats import binomtest
 
 from balbot_controller import robustness as rb
 from balbot_controller import stacked_sim
+from balbot_controller.lqr_design import shipped_gain
 from balbot_controller.recovery import RecoveryCriterion, recovery_angles, tilt_starts
 from balbot_controller.tolerances import (
     DRAW_BLOCK,
@@ -44,7 +45,7 @@ def nominal():
 
 @pytest.fixture(scope='module')
 def gain(nominal):
-    return rb.shipped_gain(nominal)[0]
+    return shipped_gain(nominal)[0]
 
 
 @pytest.fixture(scope='module')
