@@ -63,8 +63,21 @@ the lag run over the whole recorded input first, so each window starts with the 
 history gives it. All windows (and all finite-difference perturbations of the Jacobian) are one
 batch: the dynamics broadcast.
 
-The compared outputs are θ and θ̇ at the state's samples and ψ = φ − θ, the wheels' angle
-relative to the body that the encoders measure, each scaled by its noise level. Not φ̇: kalman_node
+The compared outputs are θ̇ at the state's samples and ψ = φ − θ, the wheels' angle relative to
+the body that the encoders measure, each scaled by its noise level (:data:`FIT_CHANNELS`; θ can be
+added back, :attr:`FitOptions.fit_channels`). Not θ by default: kalman_node blends the accelerometer's
+tilt into it, and the accelerometer reads the wheel's acceleration R·φ̈ too, which the model does not
+simulate. On the twin's bag (sim/state as the truth) the estimator's θ was 9 % short of the true θ
+and off by 3.7 mrad RMS, and fitting it took L +4.5 %, β_m +92 %, β_r to its bound; with θ̇ and ψ only
+every parameter came within 7 %. The pitch offset then has nothing to act on and is not fitted.
+
+IMU lag (:attr:`FitOptions.imu_lag`): the MPU-6050's DLPF (on the robot, and as a first-order lag of
+the datasheet delay on the emulated robot, :mod:`balbot_sim.imu_chip`) delays the gyro, and
+kalman_node's θ̇ (the gyro less its bias) and θ (integrating it) with it. The model's θ and θ̇ go
+through a first-order lag of that time constant, updated at every sub-step as the emulated chip is
+at every physics step, started at the window's initial θ and θ̇ (exact for a lagged gyro, up to a
+transient of the lag's length from that start); ψ is not lagged. Left out on the emulated robot's
+bag (4.8 ms) it took L +31 % and T +38 %. :data:`balbot_model.dlpf.GYRO_DELAYS` is the datasheet's table. Not φ̇: kalman_node
 low-passes the differenced encoder rate (``wheel_rate_time_constant``, 20 ms), so the recorded φ̇
 lags the true one; ψ is the encoder reading itself. ψ is compared at the encoders' own samples
 (:attr:`Recording.wheel_time`, from ``joint_states``), the model's ψ interpolated between its
@@ -118,6 +131,7 @@ import scipy.optimize
 import scipy.stats
 from scipy.signal import lfilter
 
+from balbot_model.dlpf import GYRO_DELAYS
 from balbot_model.dynamics import PHI, PHI_DOT, THETA, THETA_DOT, WheeledPendulum, rk4_components
 from balbot_model.motor import GearedMotor
 
@@ -138,13 +152,19 @@ __all__ = [
     'refused_separations',
     'usable_span',
     'identify',
+    'FITTABLE_CHANNELS',
+    'imu_lag_for_dlpf',
 ]
 
 KINDS = ('torque', 'voltage')
 #: Output channels: ψ = φ − θ [rad] (the encoders' wheel angle relative to the body), θ [rad], θ̇ and φ̇ [rad/s].
 CHANNELS = ('psi', 'theta', 'theta_dot', 'phi_dot')
-#: The channels the fit compares (φ̇ is only reported: the estimator low-passes it, see the module docstring).
-FIT_CHANNELS = ('psi', 'theta', 'theta_dot')
+#: The channels the fit compares by default: ψ (the encoders) and θ̇ (the gyro less its bias). Not φ̇: the
+#: estimator low-passes it; not θ: the estimator blends the accelerometer into it, which reads the wheel's
+#: acceleration too (see the module docstring). :attr:`FitOptions.fit_channels` can add θ back.
+FIT_CHANNELS = ('psi', 'theta_dot')
+#: The channels :attr:`FitOptions.fit_channels` may name (ψ always comes first and is always compared).
+FITTABLE_CHANNELS = ('psi', 'theta', 'theta_dot')
 _CHANNEL_FLOOR = {'theta': 1e-5, 'theta_dot': 1e-4, 'phi_dot': 1e-3}  # least noise levels [SI] (ψ: the prior's count)
 _X0_RATE_SCALE = 0.05  # scale of the fitted initial φ̇ [rad/s], about the encoders' rate noise at 200 Hz
 _PITCH_OFFSET_SCALE = math.radians(1.0)  # the offset is fitted in degrees
@@ -156,6 +176,20 @@ _STATE_STEP = 1e-3  # ... and in the initial states' (a thousandth of a noise le
 _REPEAT_STEP = 10.0
 _FIRST_TOLERANCE = 1e-4  # of the first fit, which the second (reweighted) one refines
 _TOLERANCE = 1e-8
+
+
+#: MPU-6050 DLPF_CFG 0-6 → the gyro's delay [s] (register map RM-MPU-6000A rev. 4.2, register 26 CONFIG).
+
+
+def imu_lag_for_dlpf(dlpf):
+    """The measured pitch's lag [s] behind the true one for imu_node's ``dlpf`` (DLPF_CFG 0-6): the gyro's delay.
+
+    kalman_node's pitch integrates the gyro (the robot file trusts it: R x100) and its pitch rate is the
+    gyro less its bias, so both lag as the gyro does.
+    """
+    if isinstance(dlpf, bool) or not isinstance(dlpf, int) or not 0 <= dlpf < len(GYRO_DELAYS):
+        raise IdentificationError(f'dlpf must be an integer 0-{len(GYRO_DELAYS) - 1}, got {dlpf!r}')
+    return GYRO_DELAYS[dlpf]
 
 
 class IdentificationError(ValueError):
@@ -182,6 +216,10 @@ class Recording:
     :param wheel_time: :param wheel_angle: the encoders' own samples where recorded (``joint_states``):
         (q,) stamps [s] and ψ, the wheels' mean angle relative to the body [rad]. ψ is then compared
         at them; else at the state's samples (see the module docstring for why that is worse).
+    :param input_acts_in_step: an input sample acts from the start of the sub-step its time falls in,
+        not from the first sub-step starting at or after it: the twin integrates lazily and, on a
+        command, catches up to the last physics step before it and applies it from there, so a command
+        arriving during a step acts over that whole step (:meth:`balbot_sim.sim_node.SimNode.on_wheel_torque`).
     """
 
     name: str
@@ -194,6 +232,7 @@ class Recording:
     excitation: np.ndarray
     wheel_time: np.ndarray = None
     wheel_angle: np.ndarray = None
+    input_acts_in_step: bool = False
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -246,6 +285,10 @@ class FitOptions:
     :param pre_roll: input history run through the lag before the span [s].
     :param reweight: refit with each channel weighted by its residual RMS of the first fit.
     :param confidence: of the intervals.
+    :param imu_lag: time constant [s] of the first-order lag between the true pitch and pitch rate and
+        the measured ones (the IMU's digital low-pass filter; 0: none), see the module docstring.
+    :param fit_channels: the compared channels, of :data:`FITTABLE_CHANNELS`; ψ is always compared.
+        Without θ the pitch offset has nothing to act on and is not fitted.
     """
 
     window: float = 0.25
@@ -259,6 +302,8 @@ class FitOptions:
     pre_roll: float = 1.0
     reweight: bool = True
     confidence: float = 0.95
+    imu_lag: float = 0.0
+    fit_channels: tuple = FIT_CHANNELS
 
     def __post_init__(self):
         for name in ('window', 'substep', 'min_duration', 'fall_angle', 'max_gap'):
@@ -267,6 +312,17 @@ class FitOptions:
                 raise IdentificationError(f'{name} must be a positive number, got {value!r}')
         if not 0.0 < self.confidence < 1.0:
             raise IdentificationError(f'confidence must be in (0, 1), got {self.confidence!r}')
+        if not (isinstance(self.imu_lag, (int, float)) and math.isfinite(self.imu_lag) and self.imu_lag >= 0.0):
+            raise IdentificationError(f'imu_lag must be a finite number >= 0 [s], got {self.imu_lag!r}')
+        channels = tuple(self.fit_channels)
+        if 'psi' not in channels or not set(channels) <= set(FITTABLE_CHANNELS) or len(set(channels)) < 2:
+            raise IdentificationError(f'fit_channels must be psi and one or both of theta, theta_dot; got {channels!r}')
+        object.__setattr__(self, 'fit_channels', tuple(c for c in FITTABLE_CHANNELS if c in channels))
+
+    @property
+    def fits_pitch_offset(self):
+        """Whether the pitch offset is fitted: asked for, and θ compared (only θ sees it)."""
+        return self.fit_pitch_offset and 'theta' in self.fit_channels
 
 
 @dataclass(frozen=True)
@@ -349,6 +405,8 @@ class Fit:
     evaluations: int = 0
     elapsed: float = 0.0
     message: str = ''
+    channels: tuple = FIT_CHANNELS
+    imu_lag: float = 0.0
 
     def value(self, name):
         return self.parameters[name].value
@@ -486,7 +544,10 @@ class _Windows:
         lengths = periods[self.grid_first:self.grid_last] / k
         begins = t[self.grid_first:self.grid_last, None] + lengths[:, None] * np.arange(k)
         self.step = float(np.median(lengths)) if len(lengths) else self.period / k
-        inputs = _held(recording.input_time, recording.input, begins.ravel())
+        # Held from the first sub-step starting at or after its time, or (input_acts_in_step) from the
+        # sub-step its time falls in: the same as held at the sub-step's end.
+        at = (begins + lengths[:, None]).ravel() - 2e-9 if recording.input_acts_in_step else begins.ravel()
+        inputs = _held(recording.input_time, recording.input, at)
         finite = np.all(np.isfinite(inputs), axis=1)
         # A non-finite input (an open bridge) is 0 for the lag's sake; the windows near it are dropped below.
         self.grid_input = np.where(np.isfinite(inputs), inputs, 0.0)
@@ -631,14 +692,17 @@ class _Problem:
         self.groups = [_Group([w for w in windows if (w.samples, w.substeps) == shape]) for shape in shapes]
         self.windows = [m for g in self.groups for m in g.members]
         self.specs = parameter_specs(robot, kind)
-        self.globals = len(self.specs) + (1 if options.fit_pitch_offset else 0)
+        self.globals = len(self.specs) + (1 if options.fits_pitch_offset else 0)
         self.free = options.free_initial_states
-        self.fit_channels = [CHANNELS.index(c) for c in FIT_CHANNELS]
+        self.fit_channels = [CHANNELS.index(c) for c in options.fit_channels]
+        # The state channels compared besides ψ, as indices into the state.
+        self.state_channels = [{'theta': THETA, 'theta_dot': THETA_DOT}[c] for c in options.fit_channels if c != 'psi']
         self.first_sample = 0 if self.free else 1  # fixed: the first sample is the measured state itself
         self.group_offsets = np.cumsum([0] + [g.count for g in self.groups])
         self.window_count = int(self.group_offsets[-1])
         # Per window: ψ at its ψ samples (padded), then θ and θ̇ at its state samples.
-        self.rows_per_window = [g.psi_index.shape[1] + 2 * (g.samples + 1 - self.first_sample) for g in self.groups]
+        self.rows_per_window = [g.psi_index.shape[1] + len(self.state_channels) * (g.samples + 1 - self.first_sample)
+                                for g in self.groups]
         motor = GearedMotor(robot.motor)
         self.motor_gain = motor.torque_per_volt_at_stall
         self.back_emf = motor.back_emf_per_wheel_speed
@@ -654,7 +718,7 @@ class _Problem:
     def global_bounds(self):
         low = [math.log(s.low / s.reference) for s in self.specs]
         high = [math.log(s.high / s.reference) for s in self.specs]
-        if self.options.fit_pitch_offset:
+        if self.options.fits_pitch_offset:
             low.append(-_PITCH_OFFSET_BOUND / _PITCH_OFFSET_SCALE)
             high.append(_PITCH_OFFSET_BOUND / _PITCH_OFFSET_SCALE)
         return np.array(low), np.array(high)
@@ -662,7 +726,7 @@ class _Problem:
     def global_start(self):
         low, high = self.global_bounds()
         start = [math.log(max(s.prior, s.low) / s.reference) for s in self.specs]
-        if self.options.fit_pitch_offset:
+        if self.options.fits_pitch_offset:
             start.append(0.0)
         return np.clip(np.array(start), low + 1e-9, high - 1e-9)
 
@@ -670,7 +734,7 @@ class _Problem:
         """(E, globals) coordinates → {name: (E, 1) SI value}, with 'pitch_offset' [rad]."""
         z = np.atleast_2d(z)
         values = {s.name: (s.reference * np.exp(z[:, i]))[:, None] for i, s in enumerate(self.specs)}
-        offset = z[:, len(self.specs)] * _PITCH_OFFSET_SCALE if self.options.fit_pitch_offset else np.zeros(len(z))
+        offset = z[:, len(self.specs)] * _PITCH_OFFSET_SCALE if self.options.fits_pitch_offset else np.zeros(len(z))
         values['pitch_offset'] = offset[:, None]
         return values
 
@@ -685,7 +749,11 @@ class _Problem:
         of ``group``'s windows, from ``initial`` (E, G, 4).
 
         Eq. 21-24 (:class:`~balbot_model.dynamics.WheeledPendulum`, broadcast over E parameter
-        sets × G windows) in RK4 sub-steps, the torque of each sub-step held over it.
+        sets × G windows) in RK4 sub-steps, the torque of each sub-step held over it. With
+        :attr:`FitOptions.imu_lag`, the θ and θ̇ returned are as the IMU measures them: each through
+        a first-order lag updated at every sub-step as the emulated chip's DLPF is at every physics
+        step (:mod:`balbot_sim.imu_chip`), started at the window's initial θ and θ̇; φ and φ̇ are the
+        true ones, and ψ (the encoders) is not lagged.
         """
         body = dataclasses.replace(
             self.robot.body,
@@ -709,6 +777,8 @@ class _Problem:
         k = group.substeps
         psi = np.empty(initial.shape[:2] + (group.samples * k + 1,))
         psi[:, :, 0] = initial[..., PHI] - initial[..., THETA]
+        lag = self.options.imu_lag
+        sensed = (state[THETA], state[THETA_DOT])
         for s in range(group.samples * k):
             if self.kind == 'voltage':
                 torque = total[:, :, s]
@@ -721,8 +791,15 @@ class _Problem:
                 torque = np.minimum(np.maximum(applied[:, :, s], low), high).sum(axis=-1)
             state = rk4_components(dynamics, state, torque, group.substep_length[:, s])
             psi[:, :, s + 1] = state[PHI] - state[THETA]
+            if lag > 0.0:
+                blend = -np.expm1(-group.substep_length[:, s] / lag)
+                sensed = (sensed[0] + blend * (state[THETA] - sensed[0]),
+                          sensed[1] + blend * (state[THETA_DOT] - sensed[1]))
             if (s + 1) % k == 0:
                 out[:, :, (s + 1) // k] = np.stack(state, axis=-1)
+                if lag > 0.0:
+                    out[:, :, (s + 1) // k, THETA] = sensed[0]
+                    out[:, :, (s + 1) // k, THETA_DOT] = sensed[1]
         return out, psi
 
     def initial_states(self, index, values, deltas):
@@ -741,13 +818,14 @@ class _Problem:
         Per window: ψ at its ψ samples (0 in the padding), then θ and θ̇ at its state samples.
         """
         values = self.physical(z)
-        rates = [THETA, THETA_DOT]
+        rates = self.state_channels
         out = []
         for index, group in enumerate(self.groups):
             states, psi = self.simulate(group, values, self.initial_states(index, values, deltas))
             psi = (group.psi_at_samples(psi) - group.psi_measured) * group.psi_mask / weights[0]
             predicted = states[:, :, self.first_sample:, rates]
-            predicted[..., 0] += values['pitch_offset'][:, :, None]
+            if THETA in rates:
+                predicted[..., rates.index(THETA)] += values['pitch_offset'][:, :, None]
             sampled = (predicted - group.measured[None, :, self.first_sample:, rates]) / weights[1:]
             out.append(np.concatenate([psi, sampled.reshape(sampled.shape[:2] + (-1,))], axis=2).reshape(len(z), -1))
         return np.concatenate(out, axis=1)
@@ -832,7 +910,7 @@ class _Problem:
             # re-expressed in the new noise levels' scale.
             rms = self.residual_rms(solution.x)
             old_scale = self.state_scale()
-            self.noise.update({c: max(rms[c], self.floor[c]) for c in FIT_CHANNELS})
+            self.noise.update({c: max(rms[c], self.floor[c]) for c in self.options.fit_channels})
             self.deltas = self.deltas * old_scale / self.state_scale()
             solution, weights = self.fit_once(solution.x)
             evaluations += solution.nfev
@@ -922,4 +1000,6 @@ class _Problem:
             predictions=predictions,
             evaluations=evaluations,
             message=str(solution.message),
+            channels=self.options.fit_channels,
+            imu_lag=self.options.imu_lag,
         )

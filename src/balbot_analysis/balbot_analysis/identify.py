@@ -2,6 +2,7 @@
 
     identify BAG [BAG ...] --parameter-set NAME|YAML --out FILE.yaml [--window 0.25] [--plot FILE.png]
              [--json] [--force] [--name NAME] [--min-duration 10] [--fall-angle 0.5] [--input-delay S]
+             [--imu-lag S]
 
 Each bag is a balancing run during an identification experiment (lqr_node's ``excite``): ``state``
 (the estimator's [φ, θ, φ̇, θ̇]), ``excitation`` (the known torque lqr_node added) and the input:
@@ -25,7 +26,16 @@ Input timing: a ``motor_voltage`` sample is stamped at its serial write, when it
 ``wheel_torque`` sample carries the stamp of the state it answers and acts when the twin receives
 it, so it is taken to act the median receive delay (recorder log time − stamp) after its stamp;
 a median outside 0-50 ms (a replay or simulated time) means the clocks differ, and 0 is used.
-``--input-delay`` sets the delay for either kind.
+``--input-delay`` sets the delay for either kind. The twin integrates lazily: a command that arrives
+during a physics step acts over that whole step, so a ``wheel_torque`` sample acts from the start of
+the sub-step its time falls in (:attr:`~balbot_analysis.identification.Recording.input_acts_in_step`);
+taking it from the next sub-step instead made the input a step late and took T -18 % on the twin.
+
+IMU lag (``--imu-lag``): on the robot and the emulated robot the MPU-6050's DLPF delays the gyro
+(and so kalman_node's pitch and pitch rate) by the datasheet's delay for imu_node's ``dlpf``; the
+default for a ``motor_voltage`` bag is that delay for the ``dlpf`` of the robot file
+(balbot_bringup's config/balbot.yaml, 4.8 ms at ``dlpf: 3``). sim_node's IMU has no filter: 0 for
+a ``wheel_torque`` bag.
 """
 
 import argparse
@@ -36,16 +46,17 @@ from datetime import date
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from balbot_analysis.bag_io import BagError, read_bag
 from balbot_analysis.identification import (
     CHANNELS,
-    FIT_CHANNELS,
     FitOptions,
     IdentificationError,
     NotIdentifiableError,
     Recording,
     identify,
+    imu_lag_for_dlpf,
 )
 from balbot_analysis.parameter_file import identified_document, write_parameter_set
 from balbot_analysis.signals import joint_series
@@ -85,8 +96,40 @@ def parse_arguments(argv):
     parser.add_argument('--input-delay', type=float,
                         help="from an input sample's stamp to when it acts [s] (default: 0 for motor_voltage, the "
                              'median receive delay for wheel_torque)')
+    parser.add_argument('--imu-lag', type=_imu_lag, metavar='SECONDS',
+                        help='first-order lag of the measured pitch and pitch rate behind the true ones [s] '
+                             "(default: the gyro delay of the robot file's imu_node dlpf for motor_voltage, 0 for "
+                             'wheel_torque: the twin has no IMU filter)')
     parser.add_argument('--namespace', default='/', help='namespace the topics were recorded in')
     return parser.parse_args(argv)
+
+
+def _imu_lag(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'must be a finite number >= 0 [s], got {text}')
+    return value
+
+
+def robot_file_imu_lag(path=None):
+    """The gyro delay [s] for the robot file's imu_node ``dlpf`` (balbot_bringup's config/balbot.yaml).
+
+    :raises IdentificationError: the file cannot be found or read, or names no ``dlpf``; ``--imu-lag`` then.
+    """
+    try:
+        if path is None:
+            from balbot_node.share import robot_file
+
+            path = robot_file()
+        document = yaml.safe_load(Path(path).read_text())
+        dlpf = document['/**/imu_node']['ros__parameters']['dlpf']
+    except Exception as error:  # noqa: BLE001 - any failure means the same: say so, ask for --imu-lag
+        raise IdentificationError(f'cannot read the imu_node dlpf of the robot file ({_one_line(error)}); give '
+                                  '--imu-lag') from None
+    return imu_lag_for_dlpf(dlpf)
 
 
 def recording_from_bag(path, namespace='/', input_delay=None):
@@ -139,7 +182,8 @@ def recording_from_bag(path, namespace='/', input_delay=None):
         positions = np.stack([series.column('position', joint) for joint in interface.WHEEL_JOINTS], axis=1)
         wheel_time, wheel_angle = seconds(series.stamp_ns), positions.mean(axis=1)
     recording = Recording(str(path), kind, seconds(state.stamp_ns), measured, seconds(inputs.stamp_ns) + input_delay,
-                          wheels(inputs), excitation_time, excitation_values, wheel_time, wheel_angle)
+                          wheels(inputs), excitation_time, excitation_values, wheel_time, wheel_angle,
+                          input_acts_in_step=kind == 'torque')
     return recording, input_delay
 
 
@@ -168,7 +212,8 @@ def table(fit, prior_name, delays, sources, written, notes):
         lines.append(f'  {name}: {end - start:.1f} s excited and upright ({start:.2f}-{end:.2f} s), input delay '
                      f'{delay * 1e3:.2f} ms, psi from {psi}{fell}')
     lines.append(f'  {fit.windows} windows, {fit.duration:.1f} s, initial states fitted; {fit.evaluations} '
-                 f'evaluations in {fit.elapsed:.1f} s')
+                 f'evaluations in {fit.elapsed:.1f} s; imu lag {fit.imu_lag * 1e3:.2f} ms; compared '
+                 f'{", ".join(fit.channels)}')
     header = (f'{"parameter":<24} {"symbol":<6} {"unit":<10} {"fitted":>10} {"95 % interval":>22} {"prior":>10} '
               f'{"change":>9}')
     lines += ['', header]
@@ -186,10 +231,11 @@ def table(fit, prior_name, delays, sources, written, notes):
     for what, why in fit.refused:
         lines.append(f'not identifiable from this bag: {what}: {why}')
     residuals = ', '.join(f'{c} {fit.residual_rms[c] / _CHANNEL_UNITS[c][1]:.3g} {_CHANNEL_UNITS[c][0]}'
-                          for c in CHANNELS if c in FIT_CHANNELS)
+                          for c in CHANNELS if c in fit.channels)
     unfitted = ', '.join(f'{c} {fit.residual_rms[c] / _CHANNEL_UNITS[c][1]:.3g} {_CHANNEL_UNITS[c][0]}'
-                         for c in CHANNELS if c not in FIT_CHANNELS)
-    lines.append(f'residual RMS: {residuals} (fitted); {unfitted} (not fitted: the estimator low-passes it)')
+                         for c in CHANNELS if c not in fit.channels)
+    lines.append(f'residual RMS: {residuals} (fitted); {unfitted} (not fitted: the estimator low-passes phi_dot and '
+                 'blends the accelerometer into theta)')
     lines += [f'note: {note}' for note in notes]
     lines += written
     return '\n'.join(lines)
@@ -207,7 +253,8 @@ def summary(fit, delays, sources, notes):
         'parameters': {name: entry(fitted) for name, fitted in fit.parameters.items()},
         'nuisance': {} if fit.pitch_offset is None else {fit.pitch_offset.spec.name: entry(fit.pitch_offset)},
         'residual_rms': fit.residual_rms,
-        'fitted_channels': list(FIT_CHANNELS),
+        'fitted_channels': list(fit.channels),
+        'imu_lag_s': fit.imu_lag,
         'noise': fit.noise,
         'refused': [{'what': what, 'why': why} for what, why in fit.refused],
         'bags': [{'bag': name, 'start_s': start, 'end_s': end, 'input_delay_s': delay, 'psi_from': psi, 'note': note}
@@ -280,8 +327,6 @@ def run(arguments):
     """Identify from the bags; returns (fit, text or JSON document, written paths)."""
     if arguments.out.exists() and not arguments.force:
         raise IdentificationError(f'{arguments.out} exists already; use --force to replace it')
-    options = FitOptions(window=arguments.window, min_duration=arguments.min_duration,
-                         fall_angle=arguments.fall_angle)
     prior_path, prior_document = params.load_document(arguments.parameter_set)
     prior = params.from_dict(prior_document, source=str(prior_path))
     recordings, delays = [], []
@@ -289,6 +334,12 @@ def run(arguments):
         recording, delay = recording_from_bag(bag, arguments.namespace, arguments.input_delay)
         recordings.append(recording)
         delays.append(delay)
+    imu_lag = arguments.imu_lag
+    if imu_lag is None:
+        # One kind per fit (identify refuses a mix); the first bag's decides the default.
+        imu_lag = robot_file_imu_lag() if recordings[0].kind == 'voltage' else 0.0
+    options = FitOptions(window=arguments.window, min_duration=arguments.min_duration,
+                         fall_angle=arguments.fall_angle, imu_lag=imu_lag)
     sources = [psi_source(r) for r in recordings]
     fit = identify(recordings, prior, options)
     prior_name = prior_document.get('name', prior_path.stem) if isinstance(prior_document, dict) else prior.name

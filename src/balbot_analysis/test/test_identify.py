@@ -264,7 +264,8 @@ def test_a_torque_driven_twin_recovers_the_mismatched_robot_from_two_runs_fitted
     assert_recovered({n: (v.value, v.low, v.high) for n, v in fit.parameters.items()}, truth)
     assert [span[0] for span in fit.spans] == ['run0', 'run1']
     assert fit.windows == 2 * 23  # 6 s each: 1200 samples, 23 disjoint windows of 51 (0.25 s)
-    assert fit.pitch_offset.low <= 0.0 <= fit.pitch_offset.high  # the truth has none
+    assert fit.pitch_offset is None  # θ is not compared by default, and only θ sees the offset
+    assert fit.channels == ('psi', 'theta_dot') and fit.imu_lag == 0.0
     # The model fits to the noise: θ and θ̇ residuals as the added noise (0.1° and 0.1°/s), ψ about a
     # count's quantization (1.35 mrad / √12 = 0.39 mrad).
     assert fit.residual_rms['theta'] == pytest.approx(THETA_NOISE, rel=0.1)
@@ -301,7 +302,8 @@ def voltage_bag(tmp_path_factory):
 
 def test_a_voltage_driven_bag_gives_the_mismatched_robot_and_a_set_with_its_dynamics(tmp_path, voltage_bag, capsys):
     out = tmp_path / 'identified.yaml'
-    code = identify_main([str(voltage_bag), '--parameter-set', PRIOR, '--out', str(out), '--json'])
+    # The synthetic gyro has no DLPF: --imu-lag 0 (the default would be the robot file's 4.8 ms).
+    code = identify_main([str(voltage_bag), '--parameter-set', PRIOR, '--out', str(out), '--json', '--imu-lag', '0'])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     result = json.loads(captured.out)
@@ -457,3 +459,30 @@ def test_a_relative_damping_below_the_back_emf_is_written_as_no_bearing_damping(
     assert robot.body.bearing_damping == 0.0
     assert robot.motor.terminal_resistance == pytest.approx(prior.motor.terminal_resistance, rel=1e-5)
     assert len(notes) == 1 and 'bearing_damping is written as 0' in notes[0]
+
+
+@pytest.mark.parametrize('lag', [-0.001, math.nan, math.inf])
+def test_an_imu_lag_that_is_negative_or_not_finite_is_refused(tmp_path, short_runs, capsys, lag):
+    with pytest.raises(IdentificationError, match='imu_lag must be a finite number >= 0'):
+        FitOptions(imu_lag=lag)
+    with pytest.raises(SystemExit):
+        identify_main(['bag', '--parameter-set', PRIOR, '--out', str(tmp_path / 'x.yaml'), '--imu-lag', str(lag)])
+    assert '--imu-lag' in capsys.readouterr().err
+
+
+def test_the_imu_lag_default_is_the_datasheet_gyro_delay_of_the_robot_files_dlpf():
+    from balbot_analysis.identification import imu_lag_for_dlpf
+    from balbot_analysis.identify import robot_file_imu_lag
+
+    assert imu_lag_for_dlpf(3) == 4.8e-3 and imu_lag_for_dlpf(0) == 0.98e-3
+    with pytest.raises(IdentificationError, match='dlpf must be an integer 0-6'):
+        imu_lag_for_dlpf(7)
+    assert robot_file_imu_lag() == 4.8e-3  # the robot file sets imu_node dlpf: 3
+
+
+def test_fit_channels_must_name_psi_and_a_pitch_channel():
+    assert FitOptions(fit_channels=('theta_dot', 'psi', 'theta')).fit_channels == ('psi', 'theta', 'theta_dot')
+    assert not FitOptions(fit_channels=('psi', 'theta_dot')).fits_pitch_offset
+    for channels in (('theta', 'theta_dot'), ('psi',), ('psi', 'phi_dot')):
+        with pytest.raises(IdentificationError, match='fit_channels'):
+            FitOptions(fit_channels=channels)

@@ -27,14 +27,12 @@ import math
 
 from balbot_driver import mpu6050 as reg
 from balbot_driver.mpu6050 import Mpu6050Settings
+from balbot_model.dlpf import ACCEL_DELAYS, GYRO_DELAYS
 from balbot_model.dynamics import THETA_DOT
 from balbot_sim.sensors import ImuModel
 
-__all__ = ['ACCEL_DELAYS', 'GYRO_DELAYS', 'Mpu6050Physics', 'settings_from_registers']
+__all__ = ['Mpu6050Physics', 'settings_from_registers']
 
-#: DLPF_CFG 0-6 -> delay [s] (register map RM-MPU-6000A, CONFIG)
-ACCEL_DELAYS = (0.0, 2.0e-3, 3.0e-3, 4.9e-3, 8.5e-3, 13.8e-3, 19.0e-3)
-GYRO_DELAYS = (0.98e-3, 1.9e-3, 2.8e-3, 4.8e-3, 8.3e-3, 13.4e-3, 18.6e-3)
 INT16 = (-32768, 32767)
 DIE_TEMPERATURE = 25.0  # °C
 
