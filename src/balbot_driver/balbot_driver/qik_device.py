@@ -31,7 +31,10 @@ class QikDevice:
         self.name = name
 
     def send(self, command, data=()):
-        self.port.write(qp.frame(command, data, self.protocol, self.device_id, self.crc))
+        """Write one command's frame; returns its length in bytes."""
+        frame = qp.frame(command, data, self.protocol, self.device_id, self.crc)
+        self.port.write(frame)
+        return len(frame)
 
     def query(self, command, data=(), what='reply'):
         """Send a command that answers one byte; returns it."""
@@ -104,10 +107,12 @@ class QikDevice:
         return written
 
     def set_speeds(self, speeds):
-        """Signed speeds for (M0, M1); 0 brakes."""
+        """Signed speeds for (M0, M1); 0 brakes. Returns each command's length in bytes, in the order sent."""
+        sizes = []
         for motor, speed in enumerate(speeds):
             command, data_byte = qp.motor_command(motor, speed)
-            self.send(command, (data_byte,))
+            sizes.append(self.send(command, (data_byte,)))
+        return sizes
 
     def coast(self):
         """Let both motors spin freely."""

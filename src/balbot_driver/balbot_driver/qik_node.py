@@ -8,8 +8,11 @@ the back-EMF feedforward). Each torque becomes a voltage through
 of ``battery_voltage``. Publishes ``diagnostics`` at 1 Hz, and after every
 speed or brake command written, ``motor_voltage`` (JointState, effort per
 wheel): the terminal voltage that command sets, the quantized duty times
-``battery_voltage`` in the wheel's forward sense, stamped at the end of the
-write. It is what the motors were driven with, for identification
+``battery_voltage`` in the wheel's forward sense. It is stamped when the
+voltages take effect: the end of the write plus the line time of the bytes
+up to each motor's command (10 bits a byte at ``baud``), the mean of the two
+motors' (at 38400 baud, 0.78 ms after the write for compact commands). It is
+what the motors were driven with, for identification
 (:mod:`balbot_analysis.identify`).
 
 Start-up, again after every reconnect: autobaud byte 0xAA, firmware version
@@ -136,6 +139,7 @@ class QikNode(Node):
             qp.PARAM_SHUTDOWN_ON_ERROR: 1,
             qp.PARAM_SERIAL_TIMEOUT: qp.serial_timeout_value(serial_timeout),
         }
+        self.baud = baud
         left_index = 0 if left_motor == 'M0' else 1
         self.motor_index = {WHEEL_JOINTS[0]: left_index, WHEEL_JOINTS[1]: 1 - left_index}
         self.signs = {WHEEL_JOINTS[0]: left_sign, WHEEL_JOINTS[1]: right_sign}
@@ -354,8 +358,7 @@ class QikNode(Node):
         return tuple(speeds)
 
     def drive(self, speeds, now):
-        self.qik.set_speeds(speeds)
-        self.publish_voltages(speeds)
+        self.publish_voltages(speeds, self.qik.set_speeds(speeds))
         self.motors_driven = any(speeds)
         self.health.record('motor_speeds_m0_m1', f'{speeds[0]} {speeds[1]}')
         self._note_rest(now)
@@ -365,18 +368,19 @@ class QikNode(Node):
         if self.motors_driven:
             self.stale_stops += 1
             self.health.record('stops', self.stale_stops)
-        self.qik.set_speeds((0, 0))
-        self.publish_voltages((0, 0))
+        self.publish_voltages((0, 0), self.qik.set_speeds((0, 0)))
         self.motors_driven = False
         self.health.record('motor_speeds_m0_m1', '0 0')
         self._note_rest(now)
 
-    def publish_voltages(self, speeds):
-        """``motor_voltage`` for Qik speeds (M0, M1) just written: per wheel, in its forward sense [V]."""
+    def publish_voltages(self, speeds, sizes):
+        """``motor_voltage`` for Qik speeds (M0, M1) just written in commands of ``sizes`` bytes: per wheel, in its
+        forward sense [V], stamped when they take effect on average (module docstring)."""
         full_scale = qp.max_speed(self.pwm_mode)
         voltages = [self.signs[wheel] * speeds[self.motor_index[wheel]] / full_scale
                     * self.drives[wheel].battery_voltage for wheel in WHEEL_JOINTS]
-        stamp = self.get_clock().now().nanoseconds
+        line_time = 10.0 / self.baud * (sizes[0] + (sizes[0] + sizes[1])) / 2.0  # M0's bytes, then M1's after them
+        stamp = self.get_clock().now().nanoseconds + round(line_time * 1e9)
         self.voltage_pub.publish(self.voltage_cdr.pack(stamp // 1_000_000_000, stamp % 1_000_000_000, voltages))
 
     def _note_rest(self, now):

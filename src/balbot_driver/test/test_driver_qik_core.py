@@ -158,8 +158,9 @@ def test_device_drives_and_coasts(qik):
     device = QikDevice(port)
     device.autobaud()
     device.configure({1: 1})
-    device.set_speeds((200, -86))
+    assert device.set_speeds((200, -86)) == [2, 2]  # compact: command and data byte (motor_voltage's line time)
     assert wait_for(lambda: emulator.motor_state() == ((200, False), (-86, False)))
+    assert QikDevice(port, protocol='pololu', device_id=9, crc=True).set_speeds((0, 0)) == [5, 5]
     device.coast()
     assert wait_for(lambda: emulator.motor_state() == ((0, True), (0, True)))
 
