@@ -77,7 +77,8 @@ kalman_node's θ̇ (the gyro less its bias) and θ (integrating it) with it. The
 through a first-order lag of that time constant, updated at every sub-step as the emulated chip is
 at every physics step, started at the window's initial θ and θ̇ (exact for a lagged gyro, up to a
 transient of the lag's length from that start); ψ is not lagged. Left out on the emulated robot's
-bag (4.8 ms) it took L +31 % and T +38 %. :data:`balbot_model.dlpf.GYRO_DELAYS` is the datasheet's table. Not φ̇: kalman_node
+bag (4.8 ms) it took L +31 % and T +38 %. :data:`balbot_model.dlpf.GYRO_DELAYS` is the datasheet's
+table. Not φ̇: kalman_node
 low-passes the differenced encoder rate (``wheel_rate_time_constant``, 20 ms), so the recorded φ̇
 lags the true one; ψ is the encoder reading itself. ψ is compared at the encoders' own samples
 (:attr:`Recording.wheel_time`, from ``joint_states``), the model's ψ interpolated between its
