@@ -15,6 +15,7 @@
   <exec_depend>balbot_model</exec_depend>
   <exec_depend>balbot_node</exec_depend>
   <exec_depend>python-control-pip</exec_depend>
+  <exec_depend>casadi-pip</exec_depend>            <!-- physical_limit: optimal control (no python3-casadi key; pip casadi==3.7.2) -->
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -20,6 +20,7 @@ setup(
         'console_scripts': [
             'design_report = balbot_controller.design_report:main',
             'region_of_attraction = balbot_controller.region_of_attraction:main',
+            'physical_limit = balbot_controller.physical_limit:main',
             'robustness = balbot_controller.robustness:main',
             'lqr_node = balbot_controller.lqr_node:main',
         ],
