@@ -1,0 +1,74 @@
+"""Issue 26 end to end: the emulated mismatched robot, excited while it balances, recorded, identified.
+
+``./balbot twin --emulated-robot --emulator-parameter-set mr_struggles_v1_1_perturbed --excitation`` as a
+user runs it (the robot's own graph: drivers, estimator, controller, recorder, each its own process), then
+``identify`` on its bag with the nodes' belief, mr_struggles_v1_1, as the prior. The fit must find the
+robot the emulator really is, not the one the nodes were told about.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from balbot_model import params
+
+pytestmark = pytest.mark.graph
+
+TRUTH = params.load('mr_struggles_v1_1_perturbed')
+EXCITATION = 30.0  # s, the README's run
+
+
+def true_values(robot):
+    motor = robot.motor
+    torque_per_volt = motor.count * motor.gear_efficiency * motor.gear_ratio * motor.torque_constant \
+        / motor.terminal_resistance
+    return {
+        'com_height': robot.body.com_height,
+        'body_inertia': robot.body.body_inertia,
+        'torque_per_volt': torque_per_volt,
+        'relative_damping': torque_per_volt * motor.gear_ratio / motor.speed_constant + robot.body.bearing_damping,
+        'rolling_damping': robot.body.rolling_damping,
+        'actuator_time_constant': robot.drive.actuator_time_constant,
+    }
+
+
+# The accuracy asked of one run. On the emulated robot the intervals are the fit's precision, narrower than its
+# error (docs/analysis.md, "Identify the robot": the emulator's timing the model lacks), so they are not asked to
+# hold the truth here; the unit tests ask it of synthetic runs. Over six runs of 20-30 s (2026-12-20): L -6.6 to
+# +2.3 %, I -8 to +3.8 %, k_V -1.7 to +5.2 %, c +0.3 to +12 %, beta_r -5.5 to +3.2 %, T -19.6 to +14 %. The
+# prior is off by -17 % (L, I), +30 % (k_V), -67 % (beta_r), -38 % (T): a fit that did not move fails.
+BOUNDS = {'com_height': 0.10, 'body_inertia': 0.10, 'torque_per_volt': 0.10, 'relative_damping': 0.20,
+          'rolling_damping': 0.30, 'actuator_time_constant': 0.35}
+
+
+def test_the_emulated_mismatched_robot_is_identified_from_one_excited_run(tmp_path):
+    bag = tmp_path / 'bag'
+    run = subprocess.run(
+        [sys.executable, '-m', 'balbot_bringup.twin_demo', '--emulated-robot', '--emulator-parameter-set',
+         TRUTH.name, '--excitation', '--excitation-duration', str(EXCITATION), '--output', str(bag)],
+        capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, f'the excited run did not balance:\n{run.stdout[-2000:]}\n{run.stderr[-2000:]}'
+    fit = subprocess.run(
+        [sys.executable, '-m', 'balbot_analysis.identify', str(bag), '--parameter-set', 'mr_struggles_v1_1',
+         '--out', str(tmp_path / 'identified.yaml'), '--json'],
+        capture_output=True, text=True, timeout=300)
+    assert fit.returncode == 0, fit.stderr
+    result = json.loads(fit.stdout)
+    assert result['kind'] == 'voltage'
+    prior = true_values(params.load('mr_struggles_v1_1'))
+    lines, misses = [], 0
+    for name, truth in true_values(TRUTH).items():
+        value = result['parameters'][name]['value']
+        error = value / truth - 1.0
+        # within the bound, and nearer the truth than the prior was
+        good = abs(error) <= BOUNDS[name] and (name == 'relative_damping'  # the prior's c is 8 % off only
+                                                or abs(value - truth) < abs(prior[name] - truth))
+        misses += not good
+        lines.append(f"{name}: {value:.5g}, truth {truth:.5g} ({error:+.1%}, allowed {BOUNDS[name]:.0%}), "
+                     f'prior {prior[name]:.5g}{"" if good else "  <- missed"}')
+    print('\n'.join(lines))
+    assert not misses, 'identified wrongly:\n' + '\n'.join(lines)
+    identified = params.load(tmp_path / 'identified.yaml')  # the set it wrote is one the nodes can run
+    assert identified.body.com_height == pytest.approx(result['parameters']['com_height']['value'], rel=1e-5)
