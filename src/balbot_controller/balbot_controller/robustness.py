@@ -37,6 +37,7 @@ import uuid
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.stats
 
 from balbot_controller.lqr_design import WeightError, shipped_gain
 from balbot_controller.recovery import OUTCOME_NAMES, RECOVERED, RecoveryCriterion
@@ -78,7 +79,6 @@ CHUNK_SIMULATIONS = 1024
 # tasks elsewhere (up to distributed.scheduler.allowed-failures times); retries cover a task that failed
 # in a live worker (a MemoryError under a neighbour's load). A wrong input fails every try alike.
 TASK_RETRIES = 2
-Z_95 = 1.959963984540054  # Φ⁻¹(0.975)
 SENSITIVITY_DEFINITION = (
     'P(recovered | parameter in its top third of draws) - P(recovered | bottom third), '
     'at sensitivity_tilt_deg, the tilt whose recovery probability is closest to 0.5; '
@@ -317,19 +317,14 @@ def _assemble(spec, results, wall):
 # Statistics
 
 
-def wilson_interval(successes, trials, z=Z_95):
-    """Wilson score interval for a binomial proportion, (low, high) in [0, 1].
+def wilson_interval(successes, trials):
+    """The 95 % Wilson score interval for a binomial proportion, (low, high) in [0, 1] (scipy's ``binomtest``).
 
     Unlike p ± z·√(p(1−p)/n) it stays inside [0, 1] and is not empty at 0
     or n successes: with none of 40, [0, 0.088].
     """
-    if trials <= 0:
-        raise ValueError(f'need trials > 0, got {trials}')
-    p = successes / trials
-    denominator = 1.0 + z * z / trials
-    centre = (p + z * z / (2.0 * trials)) / denominator
-    half = z * math.sqrt(p * (1.0 - p) / trials + z * z / (4.0 * trials * trials)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
+    interval = scipy.stats.binomtest(successes, trials).proportion_ci(confidence_level=0.95, method='wilson')
+    return float(interval.low), float(interval.high)
 
 
 def tercile_sensitivity(values, recovered):

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from scipy.stats import binomtest
 
 from balbot_controller import robustness as rb
 from balbot_controller import stacked_sim
@@ -251,8 +250,10 @@ def test_tercile_sensitivity_on_known_draws():
     assert difference == pytest.approx(1 / 3) and error == pytest.approx(math.sqrt(2 / 9 / 3 + 2 / 9 / 3))
 
 
-@pytest.mark.parametrize(('successes', 'trials'), [(0, 40), (40, 40), (17, 40), (1, 3), (999, 1000)])
-def test_wilson_interval_is_scipys(successes, trials):
-    expected = binomtest(successes, trials).proportion_ci(confidence_level=0.95, method='wilson')
-    np.testing.assert_allclose(rb.wilson_interval(successes, trials), (expected.low, expected.high), rtol=1e-12,
-                               atol=1e-15)
+@pytest.mark.parametrize(('successes', 'trials', 'low', 'high'), [
+    (0, 40, 0.0, 0.08762), (40, 40, 0.91238, 1.0), (17, 40, 0.28509, 0.57805), (1, 3, 0.06149, 0.79234),
+    (999, 1000, 0.99436, 0.99982),
+])
+def test_the_interval_is_wilsons_score_interval(successes, trials, low, high):
+    # (p + z²/2n ± z·√(p(1−p)/n + z²/4n²)) / (1 + z²/n), z = 1.95996, by hand: not p ± z·√(p(1−p)/n)
+    assert rb.wilson_interval(successes, trials) == pytest.approx((low, high), abs=1e-5)
