@@ -704,9 +704,7 @@ class _Problem:
         # Per window: ψ at its ψ samples (padded), then θ and θ̇ at its state samples.
         self.rows_per_window = [g.psi_index.shape[1] + len(self.state_channels) * (g.samples + 1 - self.first_sample)
                                 for g in self.groups]
-        motor = GearedMotor(robot.motor)
-        self.motor_gain = motor.torque_per_volt_at_stall
-        self.back_emf = motor.back_emf_per_wheel_speed
+        self.motor = GearedMotor(robot.motor)
         # The least noise level of each channel; ψ's is a count's quantization, which a wheel at rest
         # (second differences all zero) would otherwise take for no noise at all.
         count = 2.0 * math.pi / (robot.sensors.encoder_counts_per_motor_rev * robot.motor.gear_ratio)
@@ -786,10 +784,9 @@ class _Problem:
             else:
                 # The twin's per-motor clip at the step's start (Twin.motor_limited): ±supply less
                 # back-EMF at φ̇ − θ̇, within torque_limit / count; the prior's motor constants.
-                back_emf = (self.back_emf * (state[PHI_DOT] - state[THETA_DOT]))[..., None]
-                low = np.maximum(self.motor_gain * (-supply - back_emf), -cap)
-                high = np.minimum(self.motor_gain * (supply - back_emf), cap)
-                torque = np.minimum(np.maximum(applied[:, :, s], low), high).sum(axis=-1)
+                relative_speed = (state[PHI_DOT] - state[THETA_DOT])[..., None]
+                torque = np.clip(self.motor.clip_torque(applied[:, :, s], supply, relative_speed), -cap, cap)
+                torque = torque.sum(axis=-1)
             state = rk4_components(dynamics, state, torque, group.substep_length[:, s])
             psi[:, :, s + 1] = state[PHI] - state[THETA]
             if lag > 0.0:
