@@ -1,9 +1,11 @@
-"""Issue 26 end to end: the emulated mismatched robot, excited while it balances, recorded, identified.
+"""Issue 26 end to end: the emulated robot, excited while it balances, recorded, and identified from a wrong prior.
 
-``./balbot twin --emulated-robot --emulator-parameter-set mr_struggles_v1_1_perturbed --excitation`` as a
-user runs it (the robot's own graph: drivers, estimator, controller, recorder, each its own process), then
-``identify`` on its bag with the nodes' belief, mr_struggles_v1_1, as the prior. The fit must find the
-robot the emulator really is, not the one the nodes were told about.
+``./balbot twin --emulated-robot --excitation`` as a user runs it (the robot's own graph: drivers, estimator,
+controller, recorder, each its own process), then ``identify`` on its bag with a prior 20-200 % off, the
+mismatched set ``mr_struggles_v1_1_perturbed``. The fit must find the robot the emulator really is
+(``mr_struggles_v1_1``), not the prior. The roles are those of the README's loop swapped: there the emulator is
+the mismatched robot, which the shipped controller keeps up only just (a 272 ms stall of the host's in its 30 s
+run made it fall, once in six), and a test must not hang on the host's stalls.
 """
 
 import json
@@ -16,7 +18,8 @@ from balbot_model import params
 
 pytestmark = pytest.mark.graph
 
-TRUTH = params.load('mr_struggles_v1_1_perturbed')
+TRUTH = params.load('mr_struggles_v1_1')  # the emulated robot, and what the nodes design for
+PRIOR = 'mr_struggles_v1_1_perturbed'  # where the fit starts
 EXCITATION = 30.0  # s, the README's run
 
 
@@ -36,28 +39,30 @@ def true_values(robot):
 
 # The accuracy asked of one run. On the emulated robot the intervals are the fit's precision, narrower than its
 # error (docs/analysis.md, "Identify the robot": the emulator's timing the model lacks), so they are not asked to
-# hold the truth here; the unit tests ask it of synthetic runs. Over six runs of 20-30 s (2026-12-20): L -6.6 to
-# +2.3 %, I -8 to +3.8 %, k_V -1.7 to +5.2 %, c +0.3 to +12 %, beta_r -5.5 to +3.2 %, T -19.6 to +14 %. The
-# prior is off by -17 % (L, I), +30 % (k_V), -67 % (beta_r), -38 % (T): a fit that did not move fails.
+# hold the truth here; the unit tests ask it of synthetic runs. Over six runs of 20-30 s of the mismatched robot
+# from the nominal prior (2026-12-20): L -6.6 to +2.3 %, I -8 to +3.8 %, k_V -1.7 to +5.2 %, c +0.3 to +12 %,
+# beta_r -5.5 to +3.2 %, T -19.6 to +14 %. The prior here is off by +20 % (L, I), -23 % (k_V), +200 % (beta_r),
+# +60 % (T): a fit that did not move fails. This test's own three runs: L -5.4 to -1.6 %, I +0.7 to +2.4 %, k_V +1.9
+# to +3.0 %, c +3.3 to +4.4 %, beta_r -0.4 to +1.7 %, T -18 to -2.4 %.
 BOUNDS = {'com_height': 0.10, 'body_inertia': 0.10, 'torque_per_volt': 0.10, 'relative_damping': 0.20,
           'rolling_damping': 0.30, 'actuator_time_constant': 0.35}
 
 
-def test_the_emulated_mismatched_robot_is_identified_from_one_excited_run(tmp_path):
+def test_the_emulated_robot_is_identified_from_one_excited_run_and_a_wrong_prior(tmp_path):
     bag = tmp_path / 'bag'
     run = subprocess.run(
-        [sys.executable, '-m', 'balbot_bringup.twin_demo', '--emulated-robot', '--emulator-parameter-set',
-         TRUTH.name, '--excitation', '--excitation-duration', str(EXCITATION), '--output', str(bag)],
+        [sys.executable, '-m', 'balbot_bringup.twin_demo', '--emulated-robot', '--excitation',
+         '--excitation-duration', str(EXCITATION), '--output', str(bag)],
         capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, f'the excited run did not balance:\n{run.stdout[-2000:]}\n{run.stderr[-2000:]}'
     fit = subprocess.run(
-        [sys.executable, '-m', 'balbot_analysis.identify', str(bag), '--parameter-set', 'mr_struggles_v1_1',
+        [sys.executable, '-m', 'balbot_analysis.identify', str(bag), '--parameter-set', PRIOR,
          '--out', str(tmp_path / 'identified.yaml'), '--json'],
         capture_output=True, text=True, timeout=300)
     assert fit.returncode == 0, fit.stderr
     result = json.loads(fit.stdout)
     assert result['kind'] == 'voltage'
-    prior = true_values(params.load('mr_struggles_v1_1'))
+    prior = true_values(params.load(PRIOR))
     lines, misses = [], 0
     for name, truth in true_values(TRUTH).items():
         value = result['parameters'][name]['value']
