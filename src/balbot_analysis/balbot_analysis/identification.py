@@ -116,6 +116,22 @@ each window one cluster: (J̃ᵀJ̃)⁻¹ (Σ_g J̃_gᵀ r_g r_gᵀ J̃_g) (J̃�
 the global parameters with each window's initial-state directions projected out (the Schur
 complement), and the interval ±t(0.975, G − 1) standard errors in the fitted coordinate.
 
+Windows left out. A window is not used where its data cannot be trusted, and the fit says how many:
+
+- a gap in the state (:attr:`FitOptions.max_gap` median periods), a non-finite input;
+- a stall of the encoders' (``joint_states``) or the input's stream longer than ``max_gap`` of its
+  median period, over the window or the window's length before it (the lag's history). A driver
+  that stalled stamps what it then sends late, and the loop runs on stale data meanwhile;
+- after a fit, a window whose residual RMS (in noise units) is more than
+  :attr:`FitOptions.outlier_ratio` times the median window's: something acted that no topic holds (a
+  hand, a bump, the emulated robot's physics running late behind its host). The fit is repeated
+  without such windows, until there are none (:data:`_OUTLIER_ROUNDS`), and :attr:`Fit.outliers`
+  lists them. A least-squares fit gives a window it cannot follow the most say of all: in one
+  excited run of the nominal emulated robot in four (2026-12-20), a host stall silenced the
+  encoders for 97 ms, the robot swung to 7° and its drive saturated; 5 windows of 97 carried 88 %
+  of the cost at the true parameters and pulled the fit to L +43 %, I −59 %, k_V −48 %. With 20
+  windows left out for the stall and 4 as outliers every parameter came within 4.1 %.
+
 The used span: while the experiment's excitation runs (the first to the last non-zero
 ``excitation`` sample) and the robot is upright: a fall (|θ| beyond :attr:`FitOptions.fall_angle`)
 ends it :attr:`FitOptions.fall_margin` before. Less than :attr:`FitOptions.min_duration` of it in all
@@ -177,6 +193,8 @@ _STATE_STEP = 1e-3  # ... and in the initial states' (a thousandth of a noise le
 _REPEAT_STEP = 10.0
 _FIRST_TOLERANCE = 1e-4  # of the first fit, which the second (reweighted) one refines
 _TOLERANCE = 1e-8
+_LARGEST_EXPONENT = 700.0  # of a reported value's exp(): below float's overflow at 709.8
+_OUTLIER_ROUNDS = 4  # fits at most: the first, and up to three with the windows found left out
 
 
 #: MPU-6050 DLPF_CFG 0-6 → the gyro's delay [s] (register map RM-MPU-6000A rev. 4.2, register 26 CONFIG).
@@ -290,6 +308,8 @@ class FitOptions:
         the measured ones (the IMU's digital low-pass filter; 0: none), see the module docstring.
     :param fit_channels: the compared channels, of :data:`FITTABLE_CHANNELS`; ψ is always compared.
         Without θ the pitch offset has nothing to act on and is not fitted.
+    :param outlier_ratio: a window whose residual RMS is more than this many times the median window's,
+        after a fit, is left out and the fit repeated (0: keep every window); see the module docstring.
     """
 
     window: float = 0.25
@@ -305,12 +325,15 @@ class FitOptions:
     confidence: float = 0.95
     imu_lag: float = 0.0
     fit_channels: tuple = FIT_CHANNELS
+    outlier_ratio: float = 3.0
 
     def __post_init__(self):
         for name in ('window', 'substep', 'min_duration', 'fall_angle', 'max_gap'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise IdentificationError(f'{name} must be a positive number, got {value!r}')
+        if not (math.isfinite(self.outlier_ratio) and (self.outlier_ratio == 0.0 or self.outlier_ratio > 1.0)):
+            raise IdentificationError(f'outlier_ratio must be 0 (off) or a number > 1, got {self.outlier_ratio!r}')
         if not 0.0 < self.confidence < 1.0:
             raise IdentificationError(f'confidence must be in (0, 1), got {self.confidence!r}')
         if not (isinstance(self.imu_lag, (int, float)) and math.isfinite(self.imu_lag) and self.imu_lag >= 0.0):
@@ -391,6 +414,9 @@ class Fit:
     :param spans: (name, start, end [s], note) per recording. :param refused: separations refused, with why.
     :param predictions: :class:`WindowPrediction` per recording, at the solution.
     :param evaluations: residual evaluations of the least-squares fits. :param elapsed: wall time [s].
+    :param outliers: (recording name, window start [s], its residual RMS over the median window's) of
+        each window left out (:attr:`FitOptions.outlier_ratio`).
+    :param stalled: windows left out for a stall of the encoders' or the input's stream.
     """
 
     kind: str
@@ -408,6 +434,8 @@ class Fit:
     message: str = ''
     channels: tuple = FIT_CHANNELS
     imu_lag: float = 0.0
+    outliers: list = field(default_factory=list)
+    stalled: int = 0
 
     def value(self, name):
         return self.parameters[name].value
@@ -518,8 +546,20 @@ def identify(recordings, robot, options=FitOptions()):
                                        f'less than the {options.min_duration:g} s needed')
         raise NotIdentifiableError(f'too short: {total:.1f} s of excitation ({each}); need at least '
                                    f'{options.min_duration:g} s')
-    problem = _Problem(robot, kind, [_Windows(r, start, end, options) for r, start, end, _ in spans], options)
-    result = problem.solve()
+    windows = [_Windows(r, start, end, options) for r, start, end, _ in spans]
+    outliers, evaluations = [], 0
+    for _ in range(_OUTLIER_ROUNDS):
+        problem = _Problem(robot, kind, windows, options)
+        result = problem.solve()
+        evaluations += result.evaluations
+        found = problem.outliers(options.outlier_ratio) if options.outlier_ratio else []
+        if not found:
+            break
+        outliers += [(w.recording.name, float(w.time[i, 0]), ratio) for w, i, ratio in found]
+        windows = [w.without([i for m, i, _ in found if m is w]) for w in problem.windows]
+    result.outliers = sorted(outliers, key=lambda o: (o[0], o[1]))
+    result.stalled = sum(w.stalled for w in windows)
+    result.evaluations = evaluations
     result.spans = [(r.name, start, end, note) for r, start, end, note in spans]
     result.elapsed = time.perf_counter() - started
     return result
@@ -566,12 +606,21 @@ class _Windows:
             # A window is usable if its intervals have no gap, its input (and the lag's recent history,
             # as long as the window) is finite, and it has ψ samples enough for its φ₀ and φ̇₀.
             history = np.maximum(self.grid_index[:, :1] - W * k, 0) + np.arange(2 * W * k)
+            # A stall of the encoders' or the input's stream, over the window or the lag's history
+            # before it, drops it too: a driver that stalled stamps what it sends late.
+            begin, finish = t[starts] - options.window, t[starts + W]
+            calm = (_no_stall(recording.input_time, begin, finish, options.max_gap)
+                    & _no_stall(psi_time, begin, finish, options.max_gap))
             usable = ((intervals.max(axis=1) <= options.max_gap * self.period)
                       & np.all(finite[np.minimum(history, len(finite) - 1)], axis=1)
                       & (np.array([len(p[0]) for p in self.psi]) >= 3))
+            self.stalled = int(np.sum(usable & ~calm))
+            usable &= calm
             starts, intervals, self.grid_index = starts[usable], intervals[usable], self.grid_index[usable]
             self.substep_length = np.repeat(intervals / k, k, axis=1)  # (G, W·k)
             self.psi = [p for p, keep in zip(self.psi, usable, strict=True) if keep]
+        else:
+            self.stalled = 0
         self.starts = starts
         rows = starts[:, None] + np.arange(W + 1)
         self.time = t[rows] if len(starts) else np.zeros((0, W + 1))
@@ -580,6 +629,18 @@ class _Windows:
     @property
     def count(self):
         return len(self.starts)
+
+    def without(self, indices):
+        """These windows less those at ``indices`` (a shallow copy; the input grid is shared)."""
+        keep = np.ones(self.count, dtype=bool)
+        keep[list(indices)] = False
+        copy = object.__new__(_Windows)
+        copy.__dict__.update(self.__dict__)
+        copy.starts, copy.grid_index, copy.substep_length = self.starts[keep], self.grid_index[keep], \
+            self.substep_length[keep]
+        copy.psi = [p for p, k in zip(self.psi, keep, strict=True) if k]
+        copy.time, copy.measured = self.time[keep], self.measured[keep]
+        return copy
 
     def lagged(self, time_constants):
         """(E, grid steps, wheels) input after the lag, for E time constants [s].
@@ -592,6 +653,18 @@ class _Windows:
             decay = math.exp(-self.step / constant)
             out[i] = lfilter([1.0 - decay], [1.0, -decay], self.grid_input, axis=0)
         return out
+
+
+def _no_stall(times, begins, ends, max_gap):
+    """(G,) whether the stream sampled at ``times`` has no interval longer than ``max_gap`` of its median period
+    over each [begin, end] (the intervals reaching into it from either side included)."""
+    if len(times) < 2:
+        return np.ones(len(begins), dtype=bool)
+    intervals = np.diff(times)
+    limit = max_gap * float(np.median(intervals))
+    first = np.clip(np.searchsorted(times, begins, side='right') - 1, 0, len(intervals) - 1)
+    last = np.clip(np.searchsorted(times, ends, side='left'), first + 1, len(intervals))
+    return np.array([intervals[a:b].max() <= limit for a, b in zip(first, last, strict=True)])
 
 
 def _sub_step_samples(t, start, samples, substeps, times, values):
@@ -912,6 +985,7 @@ class _Problem:
             self.deltas = self.deltas * old_scale / self.state_scale()
             solution, weights = self.fit_once(solution.x)
             evaluations += solution.nfev
+        self.solution, self.solution_weights = solution, weights
         return self.result(solution, weights, evaluations)
 
     def predictions(self, z):
@@ -928,6 +1002,21 @@ class _Problem:
                 out.append((member, predicted[rows], group.measured_channels[rows], psi[rows], group.psi_mask[rows]))
                 first += member.count
         return out
+
+    def outliers(self, ratio):
+        """[(its _Windows, index in it, RMS ratio)] of the windows whose weighted residual RMS at the solution
+        is more than ``ratio`` times the median window's."""
+        r, _ = self.evaluate(self.solution.x, self.solution_weights)
+        rms, where, row = [], [], 0
+        for group, rows in zip(self.groups, self.rows_per_window, strict=True):
+            per_window = r[row:row + group.count * rows].reshape(group.count, rows)
+            counts = group.psi_mask.sum(axis=1) + (rows - group.psi_mask.shape[1])  # the padding is no row
+            rms.append(np.sqrt(np.sum(per_window**2, axis=1) / counts))
+            where += [(member, i) for member in group.members for i in range(member.count)]
+            row += group.count * rows
+        rms = np.concatenate(rms)
+        relative = rms / np.median(rms)
+        return [(member, i, float(relative[j])) for j, (member, i) in enumerate(where) if relative[j] > ratio]
 
     def residual_rms(self, z):
         """Channel → RMS of predicted − measured [SI]; ψ at the ψ samples, the others at the state samples."""
@@ -974,7 +1063,9 @@ class _Problem:
             half = quantile * math.sqrt(max(covariance[i, i], 0.0))
             if i < len(self.specs):
                 spec = self.specs[i]
-                value, low, high = (spec.reference * math.exp(z[i] + d) for d in (0.0, -half, half))
+                # An interval of a parameter the data hardly tell spans hundreds of e-folds: kept finite.
+                value, low, high = (spec.reference * math.exp(min(z[i] + d, _LARGEST_EXPONENT))
+                                    for d in (0.0, -half, half))
             else:
                 spec = PITCH_OFFSET
                 value, low, high = ((z[i] + d) * _PITCH_OFFSET_SCALE for d in (0.0, -half, half))

@@ -214,6 +214,13 @@ def table(fit, prior_name, delays, sources, written, notes):
     lines.append(f'  {fit.windows} windows, {fit.duration:.1f} s, initial states fitted; {fit.evaluations} '
                  f'evaluations in {fit.elapsed:.1f} s; imu lag {fit.imu_lag * 1e3:.2f} ms; compared '
                  f'{", ".join(fit.channels)}')
+    if fit.stalled:
+        lines.append(f'  left out: {fit.stalled} window(s) across a stall of the encoders or the input (a driver '
+                     'that stalled stamps late)')
+    if fit.outliers:
+        where = ', '.join(f'{start:.2f} s ({ratio:.1f}x)' for _, start, ratio in fit.outliers)
+        lines.append(f'  left out: {len(fit.outliers)} window(s) the model cannot follow, residual RMS over the '
+                     f'median window\'s: {where}; look at them before trusting the set')
     header = (f'{"parameter":<24} {"symbol":<6} {"unit":<10} {"fitted":>10} {"95 % interval":>22} {"prior":>10} '
               f'{"change":>9}')
     lines += ['', header]
@@ -260,6 +267,8 @@ def summary(fit, delays, sources, notes):
         'bags': [{'bag': name, 'start_s': start, 'end_s': end, 'input_delay_s': delay, 'psi_from': psi, 'note': note}
                  for (name, start, end, note), delay, psi in zip(fit.spans, delays, sources, strict=True)],
         'windows': fit.windows,
+        'stalled_windows': fit.stalled,
+        'outlier_windows': [{'bag': name, 'start_s': start, 'rms_ratio': ratio} for name, start, ratio in fit.outliers],
         'duration_s': fit.duration,
         'evaluations': fit.evaluations,
         'elapsed_s': fit.elapsed,

@@ -125,10 +125,11 @@ class Run:
 
 
 def closed_loop(kind, duration=20.0, amplitude=0.03, bit_time=0.005, excite_from=0.5, seed=1, push_at=None,
-                robot=None, encoder_every=1):
+                robot=None, encoder_every=1, shove=None):
     """Balance ``robot`` (default :func:`true_robot`) for ``duration`` s with a ±``amplitude`` (total) PRBS.
 
     :param push_at: [s] from then on a growing forward torque on the body topples it (a fallen run).
+    :param shove: (from, to [s], force [N]): a push at 0.1 m that nothing records, as a hand's would be.
     :param encoder_every: the encoders are read at every this many state samples (the twin: 1; the robot's
         encoder_node at 100 Hz: 2), and the state holds the last reading, as kalman_node does.
     """
@@ -178,6 +179,8 @@ def closed_loop(kind, duration=20.0, amplitude=0.03, bit_time=0.005, excite_from
             inputs[i] = wheel
         pending = inputs[i].tolist()
         push = 0.0 if push_at is None or now < push_at else 0.05 * (now - push_at)
+        if shove is not None and shove[0] <= now < shove[1]:
+            push += 0.1 * shove[2]
         for step in range(steps if not fallen else 0):  # on the floor it stays there
             if step == delay_steps:
                 command = pending
@@ -344,6 +347,43 @@ def test_a_voltage_driven_bag_gives_the_mismatched_robot_and_a_set_with_its_dyna
     # Written once: a second run without --force refuses before any work.
     assert identify_main([str(voltage_bag), '--parameter-set', PRIOR, '--out', str(out)]) == 1
     assert_one_line(capsys.readouterr(), 'exists already; use --force')
+
+
+def test_a_shove_nothing_recorded_and_a_drivers_stall_are_left_out_and_the_fit_holds():
+    # 11 s of the mismatched twin with the encoders read at every sample. A hand's 0.3 N shove over 3.00-3.15 s
+    # is in no topic; the encoders' stream is silent over 6.0-6.1 s and the input's over 8.0-8.08 s, as a
+    # driver's that stalled. Without the outlier rule the shove alone takes I 7.6 % off (seed 3).
+    run = closed_loop('torque', duration=11.0, seed=3, shove=(3.0, 3.15, 0.3))
+    full = run.recording('run', encoders=True)
+    encoder_stall, input_stall = (6.0, 6.1), (8.0, 8.08)
+
+    def outside(times, stall):
+        return (times < stall[0]) | (times > stall[1])
+
+    keep_wheels, keep_input = outside(full.wheel_time, encoder_stall), outside(full.input_time, input_stall)
+    recording = Recording('run', 'torque', full.state_time, full.state, full.input_time[keep_input],
+                          full.input[keep_input], full.excitation_time, full.excitation,
+                          full.wheel_time[keep_wheels], full.wheel_angle[keep_wheels])
+    truth = true_values(true_robot(), 'torque')
+    prior = params.load(PRIOR)
+    window = FitOptions().window
+
+    fit = identify([recording], prior)
+    assert_recovered({n: (v.value, v.low, v.high) for n, v in fit.parameters.items()}, truth)
+    # The shove's two windows (from 2.79 s and 3.05 s) are the outliers, and nothing else is.
+    assert [round(start, 2) for _, start, _ in fit.outliers] == [2.79, 3.05]
+    assert all(ratio > 3.0 for _, _, ratio in fit.outliers)
+    # No window used spans a stall, nor has one in the lag's history of a window's length before it.
+    starts, ends = fit.predictions[0].time[:, 0], fit.predictions[0].time[:, -1]
+    for stall in (encoder_stall, input_stall):
+        assert not np.any((starts - window < stall[1]) & (ends > stall[0])), stall
+    assert 2 <= fit.stalled <= 2 * 4 and fit.windows == 41 - 2 - fit.stalled  # 41 in 10.5 s; at most 4 per stall
+
+    # The same with the rule off: the shove's windows pull the fit past issue 26's tolerances.
+    unguarded = identify([recording], prior, FitOptions(outlier_ratio=0.0))
+    assert unguarded.outliers == [] and unguarded.windows == fit.windows + 2
+    errors = {n: abs(v.value / truth[n] - 1.0) for n, v in unguarded.parameters.items()}
+    assert any(errors[n] > TOLERANCE[n] for n in errors), errors
 
 
 def assert_one_line(captured, phrase):
