@@ -16,6 +16,7 @@
   <exec_depend>balbot_node</exec_depend>
   <exec_depend>python-control-pip</exec_depend>
   <exec_depend>casadi-pip</exec_depend>            <!-- physical_limit: optimal control (no python3-casadi key; pip casadi==3.7.2) -->
+  <!-- mpc_node's QP solver daqp has no rosdep key: pip install daqp==0.11.0 (docs/robot.md) -->
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

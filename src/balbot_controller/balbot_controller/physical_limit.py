@@ -276,12 +276,9 @@ class LoopSimulator:
         """Number of control samples that cover ``duration`` [s]."""
         return max(1, round(duration / self.control_period))
 
-    def command(self, state, reference, gains, battery):
-        """(held command, saturated) of the controller at the sample [V or N·m]."""
+    def command(self, state, torque, battery):
+        """(held command, saturated) for the controller's torque ``torque`` at the sample [V or N·m]."""
         plant = self.plant
-        error = state.copy()
-        error[:, PHI] -= reference
-        torque = -np.einsum('ij,ij->i', gains, error)
         capped = np.clip(torque, -plant.torque_limit, plant.torque_limit)
         if plant.lag_on == 'torque':
             return capped, capped != torque
@@ -294,7 +291,8 @@ class LoopSimulator:
         """Simulate every initial state for ``duration`` seconds.
 
         :param initial_states: x(0), shape (N, 4) [rad, rad, rad/s, rad/s].
-        :param gains: K for u = −Kx, shape (4,) or (N, 4).
+        :param gains: K for u = −Kx, shape (4,) or (N, 4); or a policy (``BatchSimulator.run``'s), whose
+            torque goes the same way as −Kx (no ``plan`` with it).
         :param duration: simulated time, rounded to whole control samples [s].
         :param battery_voltage: supply [V], scalar or shape (N,); default the set's.
         :param plan: open-loop commands [V or N·m] for the first samples, shape (N, P); NaN hands
@@ -309,7 +307,11 @@ class LoopSimulator:
         if state.ndim != 2 or state.shape[-1] != 4:
             raise ValueError(f'initial_states must have shape (N, 4), got {state.shape}')
         count = state.shape[0]
-        gains = np.broadcast_to(np.asarray(gains, dtype=float), (count, 4))
+        policy = gains if callable(gains) else None
+        if policy is None:
+            gains = np.broadcast_to(np.asarray(gains, dtype=float), (count, 4))
+        else:
+            policy.reset(count)
         battery = self.robot.drive.battery_voltage if battery_voltage is None else battery_voltage
         battery = np.broadcast_to(np.asarray(battery, dtype=float), (count,))
         lag = np.zeros(count) if initial_lag is None else np.array(np.broadcast_to(initial_lag, (count,)), dtype=float)
@@ -327,7 +329,13 @@ class LoopSimulator:
         for k in range(samples):
             planned = np.isfinite(plan[:, k]) if k < plan.shape[1] else np.zeros(count, dtype=bool)
             reference = np.where(planned | planned_before, state[:, PHI], reference)
-            held, limited = self.command(state, reference, gains, battery)
+            if policy is None:
+                error = state.copy()
+                error[:, PHI] -= reference
+                torque = -np.einsum('ij,ij->i', gains, error)
+            else:
+                torque = policy(state, fallen)
+            held, limited = self.command(state, torque, battery)
             if planned.any():
                 held = np.where(planned, plan[:, k] if k < plan.shape[1] else 0.0, held)
             commanded[k] = held

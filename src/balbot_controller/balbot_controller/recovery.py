@@ -113,7 +113,7 @@ def recovery_angles(
     failed], until it is narrower than ``tolerance``. With one point per round
     this is plain bisection.
 
-    :param gains: K for u = −Kx, shape (C, 4) or (4,).
+    :param gains: K for u = −Kx, shape (C, 4) or (4,); or one policy (:meth:`BatchSimulator.run`).
     :param battery_voltage: supply [V], scalar or shape (C,).
     :param max_tilt: largest tilt tried [rad].
     :param tolerance: bracket width at which to stop [rad].
@@ -121,7 +121,8 @@ def recovery_angles(
     :param accept: worst outcome that still counts; ``UNSETTLED`` gives the
         largest tilt from which the robot does not fall.
     """
-    gains = np.atleast_2d(np.asarray(gains, dtype=float))
+    policy = gains if callable(gains) else None  # one controller that is not a gain (BatchSimulator.run)
+    gains = np.zeros((1, 4)) if policy else np.atleast_2d(np.asarray(gains, dtype=float))
     count = gains.shape[0]
     voltage = None if battery_voltage is None else np.broadcast_to(np.asarray(battery_voltage, float), (count,))
     low = np.zeros(count)
@@ -133,7 +134,7 @@ def recovery_angles(
         per_robot = np.repeat(np.arange(count), points_per_round)
         codes = recovers(
             simulator,
-            gains[per_robot],
+            policy or gains[per_robot],
             tilts.ravel(),
             criterion,
             None if voltage is None else voltage[per_robot],

@@ -130,7 +130,9 @@ class BatchSimulator:
         """Simulate every initial state for ``duration`` seconds.
 
         :param initial_states: x(0), shape (N, 4) [rad, rad, rad/s, rad/s].
-        :param gains: K for u = −K x, shape (4,) for all or (N, 4) per robot.
+        :param gains: K for u = −K x, shape (4,) for all or (N, 4) per robot; or a policy, any object
+            with ``reset(count)`` (a run begins) and ``__call__(states, fallen)`` → commands (N,) [N·m]
+            for the states (N, 4) at a control instant (the MPC's, :mod:`balbot_controller.mpc`).
         :param duration: simulated time, rounded to whole control samples [s].
         :param battery_voltage: supply [V], scalar or shape (N,); default the
             parameter set's ``drive.battery_voltage``.
@@ -140,7 +142,11 @@ class BatchSimulator:
         if state.shape[-1] != 4 or state.ndim != 2:
             raise ValueError(f'initial_states must have shape (N, 4), got {state.shape}')
         count = state.shape[0]
-        gains = np.broadcast_to(np.asarray(gains, dtype=float), (count, 4))
+        policy = gains if callable(gains) else None
+        if policy is None:
+            gains = np.broadcast_to(np.asarray(gains, dtype=float), (count, 4))
+        else:
+            policy.reset(count)
         voltage = self.drive.battery_voltage if battery_voltage is None else np.asarray(battery_voltage, float)
         samples = self.samples_for(duration)
 
@@ -153,7 +159,7 @@ class BatchSimulator:
         lagged = np.zeros(count)
         pending = deque(np.zeros(count) for _ in range(self.delay_samples))
         for k in range(samples):
-            command = -np.einsum('ij,ij->i', gains, state)
+            command = -np.einsum('ij,ij->i', gains, state) if policy is None else policy(state, fallen)
             commanded[k] = command
             pending.append(command)
             held = pending.popleft()
