@@ -23,6 +23,7 @@ setup(
             'physical_limit = balbot_controller.physical_limit:main',
             'robustness = balbot_controller.robustness:main',
             'lqr_node = balbot_controller.lqr_node:main',
+            'mpc_node = balbot_controller.mpc_node:main',
         ],
     },
 )

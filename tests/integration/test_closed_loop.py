@@ -19,6 +19,7 @@ from harness import (
     truth_after,
     twin_time,
     values,
+    wait_for_count,
     wait_for_loop,
     wait_until,
     watch_loop,
@@ -41,14 +42,28 @@ def rmsd_against_truth(samples, truth):
     return float(np.sqrt(np.mean((values[inside] - reference) ** 2)))
 
 
-def test_twin_balances_from_5_degrees_and_a_push(nodes, probe):
+# lqr_node, and mpc_node in its place (issue 27): the same contract, so the same tests.
+CONTROLLERS = ('lqr_node', 'mpc_node')
+
+
+def controller(nodes, name, **options):
+    """The controller ``name``, armed at start, and sim_node taking its commands only (controller_node)."""
+    return nodes(f'balbot_controller.{name}', params={'autostart': True}, **options)
+
+
+@pytest.mark.parametrize('name', CONTROLLERS)
+def test_twin_balances_from_5_degrees_and_a_push(nodes, probe, name):
     watch_loop(probe)
-    started = [nodes('balbot_estimator.kalman_node'), nodes('balbot_controller.lqr_node', params={'autostart': True}),
-               nodes('balbot_sim.sim_node', params=twin_params())]
+    started = [nodes('balbot_estimator.kalman_node'), controller(nodes, name),
+               nodes('balbot_sim.sim_node', params=twin_params(controller_node=name))]
     wait_for_loop(probe, started)
     released = release_push_and_wait(probe)
     truth = truth_after(probe, released)
     assert_balanced(truth, 7.0, probe)
+    if name == 'mpc_node':  # every answer a plan: none fell back
+        status = values(wait_for_count(probe, name, 'mpc_solves', 400))
+        assert int(status['mpc_fallbacks_failed']) == 0 and int(status['mpc_fallbacks_late']) == 0, status
+        assert float(status['mpc_solve_p99']) < PERIOD, status
 
     estimate = [(stamp(m), m.position[1]) for _, m in probe.received('state') if stamp(m) >= released]
     raw = [(stamp(m), math.atan2(-m.linear_acceleration.x, m.linear_acceleration.z))
@@ -65,14 +80,15 @@ def test_controller_balances_on_ground_truth(nodes, probe):
     assert_balanced(truth_after(probe, released), 7.0, probe)
 
 
-def publish_stalls(probe):
-    """lqr_node's own count of torque publishes the middleware held longer than a period, for a failure."""
-    status = latest_status(probe, 'lqr_node')
+def publish_stalls(probe, name='lqr_node'):
+    """The controller's own count of torque publishes the middleware held longer than a period, for a failure."""
+    status = latest_status(probe, name)
     reported = values(status) if status is not None else {}
     return {key: reported.get(key) for key in (interface.KEY_PUBLISH_STALLS, interface.KEY_LONGEST_PUBLISH)}
 
 
-def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe):
+@pytest.mark.parametrize('name', CONTROLLERS)
+def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe, name):
     """The degraded mode (balbot_controller.watchdog): hold the last torque, ramp it, then zero for good.
 
     The probe does not read ``state`` (watch_loop's ``estimate``): a SIGKILL inside kalman_node's write to
@@ -83,8 +99,8 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
     """
     watch_loop(probe, estimate=False)
     estimator = nodes('balbot_estimator.kalman_node')
-    started = [estimator, nodes('balbot_controller.lqr_node', params={'autostart': True}),
-               nodes('balbot_sim.sim_node', params=twin_params())]
+    started = [estimator, controller(nodes, name),
+               nodes('balbot_sim.sim_node', params=twin_params(controller_node=name))]
     wait_for_loop(probe, started)
     assert probe.trigger('sim/release').success
     run_twin_for(probe, 1.0)
@@ -123,7 +139,7 @@ def test_killing_the_estimator_holds_then_ramps_the_torque_to_zero(nodes, probe)
     # Contiguous numbers after the answer: lqr_node published nothing else; a jump: the probe missed some.
     assert any(0.0 < m < 1.0 for m in magnitudes), (
         f'no ramp: the torque was cut, not ramped: {after[:14]}; sequence numbers from the answer on: '
-        f'{numbers[answered[-1]:answered[-1] + 15]}; lqr_node: {publish_stalls(probe)}')
+        f'{numbers[answered[-1]:answered[-1] + 15]}; {name}: {publish_stalls(probe, name)}')
     assert max(age for age, _ in after) > 0.2, 'the bridge stopped sending'
     spacing = statistics.median(b - a for (a, _), (b, _) in zip(after, after[1:], strict=False))
     assert spacing == pytest.approx(PERIOD, rel=0.2), f'the bridge re-sent every {spacing * 1e3:.1f} ms'

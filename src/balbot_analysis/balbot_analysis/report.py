@@ -51,7 +51,7 @@ def markdown(summary, plots=()):
             f'| sensor-to-torque latency via the recorder p50 / p99 / max | {_ms(lat["sensor_to_torque_p50_s"])} / '
             f'{_ms(lat["sensor_to_torque_p99_s"])} / {_ms(lat["sensor_to_torque_max_s"])} ({lat["samples"]}) |'
         )
-    for prefix, what in (('controller', 'lqr_node: sensor stamp → torque'),
+    for prefix, what in (('controller', 'controller: sensor stamp → torque'),
                          ('drive', 'qik_node: sensor stamp → serial write')):
         if f'{prefix}_p99_s' in lat:
             lines.append(

@@ -33,6 +33,7 @@ The last line of the summary says whether the robot balanced; the demo
 exits 1 when it fell or did not settle (``summary.json``'s ``outcome``).
 
     python -m balbot_bringup.twin_demo [--duration 12] [--tilt-deg 3] [--push-force 0.15] [--output DIR]
+                                       [--controller lqr|mpc]
                                        [--emulated-robot [--emulator-parameter-set NAME|PATH]]
                                        [--excitation [--excitation-duration 30] [--settle 3]]
 """
@@ -64,6 +65,8 @@ def parse_arguments(argv):
                         help="the robot's graph (drivers, estimator, controller) on an emulated robot")
     parser.add_argument('--emulator-parameter-set', metavar='NAME|PATH',
                         help='with --emulated-robot: the parameter set the emulated robot is (default: the nodes\')')
+    parser.add_argument('--controller', choices=('lqr', 'mpc'), default='lqr',
+                        help='lqr_node, or mpc_node: it plans within the battery voltage (default %(default)s)')
     parser.add_argument('--excitation', action='store_true',
                         help="an identification experiment instead of the push: lqr_node's excite PRBS")
     parser.add_argument('--excitation-duration', type=float, default=30.0,
@@ -88,6 +91,7 @@ def launch_arguments(arguments, bag, emulator_dir=None):
         'initial_tilt': yaml_text(math.radians(arguments.tilt_deg)),
         'push_force': yaml_text(float(arguments.push_force)),
         'push_duration': yaml_text(float(arguments.push_duration)),
+        'controller': arguments.controller,
     }
     if arguments.params_file:
         values['params_file'] = str(arguments.params_file)
@@ -133,7 +137,7 @@ def run_twin(arguments):
         # summary describes the free run, not the start-up seconds while the robot was held.
         armed = client.set_bool(interface.SERVICE_ENABLE, True)
         if not armed.success:
-            raise RuntimeError(f'lqr_node refused to arm: {armed.message}')
+            raise RuntimeError(f'{arguments.controller}_node refused to arm: {armed.message}')
         readiness.armed = True  # a disarmed controller is silent: its answers are proved now
         monitor.wait(STARTUP_TIMEOUT, nodes)
         monitor.wait_live()  # let go while the loop runs, not inside a stall of the host
@@ -158,13 +162,14 @@ def excite(client, arguments):
     from balbot_model import interface
 
     time.sleep(arguments.settle)
-    for name, successful, reason in client.set_parameters('lqr_node', {
+    controller = f'{arguments.controller}_node'
+    for name, successful, reason in client.set_parameters(controller, {
             'excitation_duration': float(arguments.excitation_duration)}):
         if not successful:
-            raise RuntimeError(f'lqr_node refused {name}: {reason}')
+            raise RuntimeError(f'{controller} refused {name}: {reason}')
     started = client.trigger(interface.SERVICE_EXCITE)
     if not started.success:
-        raise RuntimeError(f'lqr_node refused the excitation: {started.message}')
+        raise RuntimeError(f'{controller} refused the excitation: {started.message}')
     print(f'[twin] {started.message}', flush=True)
     time.sleep(arguments.excitation_duration + 1.0)  # it ends by itself; the robot balances on meanwhile
 

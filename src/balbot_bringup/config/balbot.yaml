@@ -26,6 +26,13 @@
     state_weights: [0.000001, 0.001, 0.00001, 0.00001]   # [phi, theta, phi_dot, theta_dot]
     input_weight: 1.0
 
+# mpc_node (controller:=mpc) in lqr_node's place: the same weights, as the plan's stage costs.
+/**/mpc_node:
+  ros__parameters:
+    realtime_priority: 50
+    state_weights: [0.000001, 0.001, 0.00001, 0.00001]
+    input_weight: 1.0
+
 # The paper's R = 0.342 deg^2 is the accelerometer's static error (§6.1). In
 # motion the accelerometer also reads the wheel acceleration R*phi_ddot, tens
 # of degrees at each torque reversal, so the filter trusts the gyro more:

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
   SROS2 access-control policy for the robot graph (docs/reliability.md, "Security"): one enclave per node, and
-  only lqr_node may publish wheel_torque. Format: ROS 2 design article 181 ("ROS 2 Access Control
+  only the controller (lqr_node, or mpc_node in its place) may publish wheel_torque. Format: ROS 2 design article 181 ("ROS 2 Access Control
   Policies", policy version 0.2.0). The common node profile (parameter services, rosout, type
   descriptions) is included from sros2's own templates, as the sros2 examples do.
 
@@ -61,10 +61,31 @@
           </topics>
           <topics publish="ALLOW">
             <topic>wheel_torque</topic>
+            <topic>excitation</topic>
             <topic>diagnostics</topic>
           </topics>
           <services reply="ALLOW">
             <service>enable</service>
+            <service>excite</service>
+          </services>
+        </profile>
+      </profiles>
+    </enclave>
+    <enclave path="/balbot/mpc_node">
+      <profiles>
+        <profile ns="/" node="mpc_node">
+          <xi:include href="/opt/ros/jazzy/share/sros2/policy/common/node.xml" xpointer="xpointer(/profile/*)"/>
+          <topics subscribe="ALLOW">
+            <topic>state</topic>
+          </topics>
+          <topics publish="ALLOW">
+            <topic>wheel_torque</topic>
+            <topic>excitation</topic>
+            <topic>diagnostics</topic>
+          </topics>
+          <services reply="ALLOW">
+            <service>enable</service>
+            <service>excite</service>
           </services>
         </profile>
       </profiles>

@@ -34,6 +34,10 @@ launch:
     default: ''
     description: ROS namespace of every node (empty is the root)
 - arg:
+    name: controller
+    default: lqr
+    description: the balance controller, lqr (lqr_node) or mpc (mpc_node, which plans within the battery's voltage)
+- arg:
     name: record
     default: 'false'
     description: record the balbot topics with recorder_node (true/false)
@@ -140,6 +144,8 @@ launch:
     unless: $(var emulate)
     param:
     - from: $(var params_file)
+    - name: controller_node  # the one wheel_torque writer it takes (balbot_node.command_sources)
+      value: $(var controller)_node
 - node:
     pkg: balbot_driver
     exec: qik_node
@@ -150,6 +156,8 @@ launch:
     - from: $(var params_file)
     - name: port
       value: $(var emulator_dir)/qik
+    - name: controller_node
+      value: $(var controller)_node
 
 - node:
     pkg: balbot_estimator
@@ -161,8 +169,8 @@ launch:
 
 - node:
     pkg: balbot_controller
-    exec: lqr_node
-    name: lqr_node
+    exec: $(var controller)_node
+    name: $(var controller)_node
     namespace: $(var namespace)
     param:
     - from: $(var params_file)

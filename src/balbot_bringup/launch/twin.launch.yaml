@@ -29,6 +29,10 @@ launch:
     default: ''
     description: ROS namespace of every node (empty is the root)
 - arg:
+    name: controller
+    default: lqr
+    description: the balance controller, lqr (lqr_node) or mpc (mpc_node, which plans within the battery's voltage)
+- arg:
     name: record
     default: 'false'
     description: record the balbot topics with recorder_node (true/false)
@@ -85,8 +89,8 @@ launch:
 
 - node:
     pkg: balbot_controller
-    exec: lqr_node
-    name: lqr_node
+    exec: $(var controller)_node
+    name: $(var controller)_node
     namespace: $(var namespace)
     param:
     - from: $(var params_file)
@@ -107,6 +111,8 @@ launch:
       value: $(var push_force)
     - name: push_duration
       value: $(var push_duration)
+    - name: controller_node  # the one wheel_torque writer it takes (balbot_node.command_sources)
+      value: $(var controller)_node
 
 - node:
     pkg: balbot_analysis

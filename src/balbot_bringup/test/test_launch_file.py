@@ -166,8 +166,18 @@ def test_the_twin_file_by_default_starts_estimator_controller_and_twin_with_the_
     assert params(nodes['kalman_node']) == {}
     assert params(nodes['lqr_node']) == {'autostart': True}
     twin = params(nodes['sim_node'])
-    assert twin == {'initial_state': [0.0, math.radians(5.0), 0.0, 0.0], 'push_force': 0.15, 'push_duration': 0.1}
+    assert twin == {'initial_state': [0.0, math.radians(5.0), 0.0, 0.0], 'push_force': 0.15, 'push_duration': 0.1,
+                    'controller_node': 'lqr_node'}
     assert all(type(v) is float for v in twin['initial_state'])  # a YAML list of floats, not strings
+
+
+@pytest.mark.parametrize('file, wheels', [(TWIN, 'sim_node'), (ROBOT, 'qik_node')])
+def test_controller_mpc_starts_mpc_node_and_the_wheel_node_takes_its_commands_only(file, wheels):
+    description = load(file, {'controller': 'mpc'}, share=fake_share)
+    nodes = by_label(description)
+    assert 'lqr_node' not in nodes
+    assert (nodes['mpc_node'].package, nodes['mpc_node'].executable) == ('balbot_controller', 'mpc_node')
+    assert params(nodes[wheels])['controller_node'] == 'mpc_node'  # the single-writer guard follows the choice
 
 
 def test_arguments_reach_every_node_they_name():
@@ -203,7 +213,8 @@ def test_the_robot_file_starts_drivers_estimator_controller_and_robot_state_publ
     nodes = by_label(description)
     for label in ('imu_node', 'encoder_node', 'qik_node', 'kalman_node', 'lqr_node'):
         assert nodes[label].parameter_files == (f'{SHARE}/balbot_bringup/config/balbot.yaml',)
-        assert params(nodes[label]) == {}  # on the robot lqr_node starts disarmed: no autostart
+        # On the robot lqr_node starts disarmed: no autostart. qik_node takes its commands only.
+        assert params(nodes[label]) == ({'controller_node': 'lqr_node'} if label == 'qik_node' else {})
     assert nodes['robot_state_publisher'].parameter_files == (
         f'{SHARE}/balbot_bringup/config/robot_description.yaml',)
     # The pitch joint's angle is in state, the wheels' in joint_states: merged for the TF, never fed back.
@@ -405,7 +416,7 @@ def test_each_command_line_carries_the_files_params_file_name_namespace_and_its_
     expected('balbot_estimator', 'kalman_node', 'kalman_node', None)
     expected('balbot_controller', 'lqr_node', 'lqr_node', {'autostart': True})
     expected('balbot_sim', 'sim_node', 'sim_node', {'initial_state': [0.0, 0.1, 0.0, 0.0], 'push_force': 0.15,
-                                                      'push_duration': 0.1})
+                                                      'push_duration': 0.1, 'controller_node': 'lqr_node'})
     expected('balbot_analysis', 'viz_node', 'viz_node', {'port': 8765, 'host': '127.0.0.1'})
 
 
@@ -508,10 +519,10 @@ def test_the_robot_file_with_emulate_starts_the_emulator_and_points_the_drivers_
     assert emulator['emulated_parameter_set'] == ''  # the robot file's parameter_set
     assert dict(nodes['imu_node'].parameters) == {'bus_socket': '/tmp/em/i2c.sock'}
     assert dict(nodes['encoder_node'].parameters) == {'port': '/tmp/em/encoders'}
-    assert dict(nodes['qik_node'].parameters) == {'port': '/tmp/em/qik'}
+    assert dict(nodes['qik_node'].parameters) == {'port': '/tmp/em/qik', 'controller_node': 'lqr_node'}
     robot = {node.label: node for node in load(ROBOT, share=fake_share).nodes}
     assert 'emulator_node' not in robot
-    assert all(not robot[name].parameters for name in ('imu_node', 'encoder_node', 'qik_node'))
+    assert all(not robot[name].parameters for name in ('imu_node', 'encoder_node'))
 
 
 def test_a_bare_name_is_found_in_the_installed_share():

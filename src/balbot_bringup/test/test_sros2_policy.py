@@ -26,10 +26,13 @@ def grants(kind, direction):
     return allowed
 
 
-def test_only_lqr_node_may_publish_wheel_torque():
+def test_only_the_controller_may_publish_wheel_torque():
     publishers = {node for node, topics in grants('topics', 'publish').items()
                   if interface.TOPIC_WHEEL_TORQUE in topics}
-    assert publishers == {'lqr_node'}
+    assert publishers == {'lqr_node', 'mpc_node'}  # one or the other runs (controller:=lqr|mpc)
+    # mpc_node is a drop-in: it may do exactly what lqr_node may.
+    for kind, direction in (('topics', 'publish'), ('topics', 'subscribe'), ('services', 'reply')):
+        assert grants(kind, direction)['mpc_node'] == grants(kind, direction)['lqr_node'], (kind, direction)
 
 
 def test_every_name_in_the_policy_is_in_the_contract():

@@ -89,14 +89,15 @@ SHUTDOWN_LINGER = 0.2
 
 
 class LqrNode(Node):
-    def __init__(self):
-        super().__init__('lqr_node')
+    def __init__(self, node_name='lqr_node'):
+        super().__init__(node_name)
 
         def declare(name, default, description, unit='', low=None, high=None, read_only=True):
             return declare_parameter(self, name, default, description, unit, low, high, read_only)
 
         robot = params.load(declare('parameter_set', 'mr_struggles_v1_1',
                                     'shipped parameter set name or path to a parameter YAML'))
+        self.robot = robot
         self.model = linearize(WheeledPendulum(robot.body))
         stall = default_max_torque(robot)
         weights = declare('state_weights', list(robot.controller.state_weights),
@@ -124,9 +125,10 @@ class LqrNode(Node):
                 read_only=False)
         self.excitation = None  # the running experiment's Excitation, else None
         self.excitation_runs = 0
-        design = design_lqr(self.model, weights, input_weight)
+        self.declare_law_parameters(declare)
+        gain, law = self.design(weights, input_weight)
         self.weights = (list(weights), input_weight)
-        self.controller = BalanceController(design.gain, max_torque, fall_angle)
+        self.controller = BalanceController(gain, max_torque, fall_angle, law)
         if autostart:
             self.controller.arm()
         self.bridge = GapBridge(hold, ramp)
@@ -145,7 +147,7 @@ class LqrNode(Node):
                                       [*STAMP_FIELDS, 'effort'])
         self.excitation_cdr = CdrTemplate(JointState(name=list(WHEEL_JOINTS), effort=[0.0, 0.0]),
                                           [*STAMP_FIELDS, 'effort'])
-        self.get_logger().info(f'K = {np.round(design.gain, 4).tolist()} (u = -Kx), max torque {max_torque:.4f} N*m')
+        self.get_logger().info(f'{self.describe_law()}, max torque {max_torque:.4f} N*m')
 
         self.torque_pub = self.create_publisher(JointState, interface.TOPIC_WHEEL_TORQUE, SENSOR_DATA)
         self.torque_out = TimedPublisher(self.torque_pub, self.period, self.get_logger())
@@ -164,6 +166,21 @@ class LqrNode(Node):
         self.diagnostics = DiagnosticsPublisher(self, self.health, f'{self.get_name()}: controller',
                                                 interface.HARDWARE_CONTROLLER, self.refresh_diagnostics)
 
+    # --- the law: -Kx here; mpc_node's is its MPC (balbot_controller.mpc_node) ---------------------------
+
+    def declare_law_parameters(self, declare):
+        """Parameters the law needs besides the weights (none for -Kx)."""
+
+    def design(self, weights, input_weight):
+        """(gain for diagnostics, law or None for -Kx) from the weights; raises WeightError for bad ones."""
+        return design_lqr(self.model, weights, input_weight).gain, None
+
+    def describe_law(self):
+        return f'K = {np.round(self.controller.gain, 4).tolist()} (u = -Kx)'
+
+    def record_law(self):
+        """Diagnostics of the law (none for -Kx besides the gain)."""
+
     def now(self):
         return self.get_clock().now().nanoseconds * 1e-9
 
@@ -176,8 +193,9 @@ class LqrNode(Node):
         state = positions + velocities  # [φ, θ, φ̇, θ̇]
         was_fallen = self.controller.fallen
         stamp = message.header.stamp
-        added = self.excitation_at(stamp.sec + stamp.nanosec * 1e-9)
-        output = self.controller.compute(state, added)
+        seconds = stamp.sec + stamp.nanosec * 1e-9
+        added = self.excitation_at(seconds)
+        output = self.controller.compute(state, added, seconds)
         if output.reason == 'state_not_finite':
             self.health.reject('state_not_finite')
             return  # not an answer: the bridge goes on from the last good state
@@ -300,12 +318,12 @@ class LqrNode(Node):
                 input_weight, changed = parameter.value, True
         if changed:
             try:
-                design = design_lqr(self.model, weights, input_weight)
+                gain, law = self.design(weights, input_weight)
             except WeightError as error:
                 return SetParametersResult(successful=False, reason=str(error))
-            self.controller.set_gain(design.gain)
+            self.controller.set_law(gain, law)
             self.weights = (weights, input_weight)
-            self.get_logger().info(f'new weights: K = {np.round(design.gain, 4).tolist()}')
+            self.get_logger().info(f'new weights: {self.describe_law()}')
         for parameter in parameters:
             if parameter.name == 'max_torque':
                 self.controller.max_torque = parameter.value
@@ -333,6 +351,7 @@ class LqrNode(Node):
         self.health.record('bridged_outputs', self.bridged_outputs)
         self.torque_out.record(self.health)
         self.latency.record(self.health)
+        self.record_law()
 
 
 def release(node):
