@@ -12,6 +12,13 @@ paper's gains and the best K of an LQR weight search
 (:mod:`balbot_controller.roa_sweeps`) over Table 3's COM rows (paper_a1),
 battery voltage, control rate and delay. Tables go to CSV, JSON and Markdown,
 figures (:mod:`balbot_controller.roa_plots`) to PNG.
+
+``--controller lqr|mpc`` evaluates only the controller the robot runs instead: lqr_node's K (the robot
+file's weights), or mpc_node's plan within the battery (:mod:`balbot_controller.mpc`, the same weights),
+on the same simulator, criterion and search, and prints its recovery and does-not-fall angles
+(``--json``: ``{"recovery_deg": ..., "does_not_fall_deg": ...}``). ``--lag-on voltage`` runs it on the
+physical limit's model instead (the lag on the terminal voltage:
+:class:`balbot_controller.physical_limit.LoopSimulator`), where docs/paper.md compares it with the limit.
 """
 
 import argparse
@@ -23,8 +30,17 @@ from pathlib import Path
 
 import numpy as np
 
-from balbot_controller.lqr_design import design_lqr
-from balbot_controller.recovery import OUTCOME_NAMES, RecoveryCriterion, Setting, recovery_map
+from balbot_controller.lqr_design import design_lqr, shipped_gain
+from balbot_controller.mpc import MpcPolicy, VoltageMpc
+from balbot_controller.physical_limit import LoopSimulator
+from balbot_controller.recovery import (
+    OUTCOME_NAMES,
+    UNSETTLED,
+    RecoveryCriterion,
+    Setting,
+    recovery_angles,
+    recovery_map,
+)
 from balbot_controller.roa_plots import plot_maps, plot_sweeps
 from balbot_controller.roa_sweeps import angle_rows, com_sweep, timing_sweep, voltage_sweep
 from balbot_controller.weight_search import Controller, controllers_for, weight_search
@@ -82,7 +98,15 @@ def parse_args(argv):
     parser.add_argument('--sweeps', default='com,voltage,timing',
                         help="comma list of com, voltage, timing, or 'none' (default all)")
     parser.add_argument('--out', type=Path, default=Path('out/region_of_attraction'), help='output folder')
+    parser.add_argument('--controller', choices=('lqr', 'mpc'),
+                        help="only the robot's controller: lqr_node's K or mpc_node's plan (no report, no files)")
+    parser.add_argument('--lag-on', choices=('torque', 'voltage'), default='torque',
+                        help='with --controller: the lag on the torque command (batch_sim, default) or on the '
+                             'terminal voltage (the physical limit\'s model)')
+    parser.add_argument('--json', action='store_true', help='with --controller: print the angles as JSON')
     args = parser.parse_args(argv)
+    if (args.json or args.lag_on != 'torque') and not args.controller:
+        parser.error('--json and --lag-on go with --controller')
     for name in ('horizon', 'dwell', 'band', 'physics_step', 'tolerance', 'max_tilt'):
         if not getattr(args, name) > 0:
             parser.error(f'--{name.replace("_", "-")} must be > 0')
@@ -156,10 +180,35 @@ def markdown_report(summary, args):
     return '\n'.join(report) + '\n'
 
 
+def controller_angles(args, robot, setting):
+    """{'recovery_deg', 'does_not_fall_deg'} of the robot's controller ``args.controller`` (module docstring)."""
+    gain, weights = shipped_gain(robot)
+    if args.controller == 'mpc':
+        law = MpcPolicy(VoltageMpc(robot, state_weights=weights['state_weights'],
+                                   input_weight=weights['input_weight'], period=setting.control_period))
+    else:
+        law = gain
+    if args.lag_on == 'voltage':
+        simulator = LoopSimulator(robot, 'voltage', setting.physics_step, setting.control_period)
+    else:
+        simulator = setting.simulator()
+    search = (setting.criterion, None, setting.max_tilt, setting.tolerance, setting.points_per_round)
+    recovered = recovery_angles(simulator, law, *search).angle[0]
+    upright = recovery_angles(simulator, law, *search, accept=UNSETTLED).angle[0]
+    return {'controller': args.controller, 'lag_on': args.lag_on, 'battery_voltage_v': robot.drive.battery_voltage,
+            'recovery_deg': math.degrees(recovered), 'does_not_fall_deg': math.degrees(upright)}
+
+
 def main(argv=None):
     args = parse_args(argv)
     started = time.perf_counter()
     robot, model, setting = setting_from_args(args)
+    if args.controller:
+        angles = controller_angles(args, robot, setting)
+        print(json.dumps(angles) if args.json else
+              f"{robot.name}, {args.controller} ({args.lag_on} lag), {angles['battery_voltage_v']:g} V: recovers "
+              f"from {angles['recovery_deg']:.2f} deg, does not fall from {angles['does_not_fall_deg']:.2f} deg")
+        return angles
     print(f'{robot.name}: {1.0 / setting.control_period:.0f} Hz, delay {setting.delay_samples}, '
           f'{robot.drive.battery_voltage:.1f} V, motor limits {"on" if setting.motor_limits else "off"}, '
           f'lag {setting.lag * 1e3:.1f} ms')

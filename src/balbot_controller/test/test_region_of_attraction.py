@@ -173,3 +173,19 @@ def test_command_rejects_bad_options():
         roa.main(['--horizon', '-1'])
     with pytest.raises(SystemExit):
         roa.main(['--sweeps', 'com,bogus'])
+
+
+def test_the_robots_controller_alone_prints_its_angles_as_json(capsys):
+    # Coarse (1 deg) for speed: test_mpc checks the MPC against the physical limit (18.57 deg at 6 V) finely.
+    angles = roa.main(['--controller', 'mpc', '--lag-on', 'voltage', '--json', '--tolerance', '1.0',
+                       '--max-tilt', '24'])
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == angles and printed['battery_voltage_v'] == 6.0 and printed['controller'] == 'mpc'
+    assert 18.57 - 1.0 <= printed['recovery_deg'] <= 18.57, printed
+    assert printed['recovery_deg'] <= printed['does_not_fall_deg'] <= printed['recovery_deg'] + 1.0
+
+
+def test_json_and_lag_on_need_the_controller(capsys):
+    with pytest.raises(SystemExit):
+        roa.main(['--json'])
+    assert '--json and --lag-on go with --controller' in capsys.readouterr().err
