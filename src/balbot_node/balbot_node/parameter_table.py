@@ -63,6 +63,7 @@ NODES = (
     ('balbot_sim.emulator_node', 'emulator_node'),
     ('balbot_estimator.kalman_node', 'kalman_node'),
     ('balbot_controller.lqr_node', 'lqr_node'),
+    ('balbot_controller.mpc_node', 'mpc_node'),
     ('balbot_analysis.recorder_node', 'recorder'),
     ('balbot_driver.imu_node', 'imu_node'),
     ('balbot_driver.encoder_node', 'encoder_node'),
