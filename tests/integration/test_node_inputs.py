@@ -4,6 +4,7 @@ import math
 import threading
 import time
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -205,13 +206,14 @@ def test_lqr_node_sends_zero_torque_when_it_shuts_down(nodes, probe):
     assert torques()[-2] != [0.0, 0.0]  # the zero came from shutdown, not from a stale state
 
 
-def test_lqr_node_disarmed_is_silent_and_arms_only_when_safe(nodes, probe):
+@pytest.mark.parametrize('name', ['lqr_node', 'mpc_node'])  # mpc_node: lqr_node's contract, its own law
+def test_the_controller_disarmed_is_silent_and_arms_only_when_safe(nodes, probe, name):
     """Disarmed, a second lqr_node once answered every state with a zero and halved the armed one's gain;
     enable once armed a fallen robot and a loop with two writers."""
     from balbot_model import interface
     from balbot_node.client import GraphClient
 
-    controller = nodes('balbot_controller.lqr_node')  # disarmed: no autostart
+    controller = nodes(f'balbot_controller.{name}')  # disarmed: no autostart
     probe.subscribe('diagnostics', DiagnosticArray, qos=10)
     probe.subscribe('wheel_torque', JointState)
     state = probe.node.create_publisher(JointState, 'state', qos_profile_sensor_data)
