@@ -44,8 +44,8 @@ __all__ = [
 
 #: Every balbot node's own name (what it gives ``Node.__init__``), as the robot file's ``/**/<node>`` sections
 #: name them; a section naming none of these reaches no balbot node (:mod:`balbot_node.params_files`).
-NODE_NAMES = ('sim_node', 'emulator_node', 'kalman_node', 'lqr_node', 'recorder', 'imu_node', 'encoder_node',
-              'qik_node', 'viz_node')
+NODE_NAMES = ('sim_node', 'emulator_node', 'kalman_node', 'lqr_node', 'mpc_node', 'recorder', 'imu_node',
+              'encoder_node', 'qik_node', 'viz_node')
 
 WHEEL_JOINTS = ('left_wheel_joint', 'right_wheel_joint')
 STATE_JOINTS = ('wheel', 'pitch')
