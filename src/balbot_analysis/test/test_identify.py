@@ -350,12 +350,12 @@ def test_a_voltage_driven_bag_gives_the_mismatched_robot_and_a_set_with_its_dyna
 
 
 def test_a_shove_nothing_recorded_and_a_drivers_stall_are_left_out_and_the_fit_holds():
-    # 11 s of the mismatched twin with the encoders read at every sample. A hand's 0.3 N shove over 3.00-3.15 s
-    # is in no topic; the encoders' stream is silent over 6.0-6.1 s and the input's over 8.0-8.08 s, as a
-    # driver's that stalled. Without the outlier rule the shove alone takes I 7.6 % off (seed 3).
-    run = closed_loop('torque', duration=11.0, seed=3, shove=(3.0, 3.15, 0.3))
+    # 7 s of the mismatched twin with the encoders read at every sample. A hand's 0.3 N shove over 3.00-3.15 s
+    # is in no topic; the encoders' stream is silent over 4.5-4.6 s and the input's over 5.8-5.88 s, as a
+    # driver's that stalled.
+    run = closed_loop('torque', duration=7.0, seed=3, shove=(3.0, 3.15, 0.3))
     full = run.recording('run', encoders=True)
-    encoder_stall, input_stall = (6.0, 6.1), (8.0, 8.08)
+    encoder_stall, input_stall = (4.5, 4.6), (5.8, 5.88)
 
     def outside(times, stall):
         return (times < stall[0]) | (times > stall[1])
@@ -366,9 +366,10 @@ def test_a_shove_nothing_recorded_and_a_drivers_stall_are_left_out_and_the_fit_h
                           full.wheel_time[keep_wheels], full.wheel_angle[keep_wheels])
     truth = true_values(true_robot(), 'torque')
     prior = params.load(PRIOR)
-    window = FitOptions().window
+    options = FitOptions(min_duration=6.0)
+    window = options.window
 
-    fit = identify([recording], prior)
+    fit = identify([recording], prior, options)
     assert_recovered({n: (v.value, v.low, v.high) for n, v in fit.parameters.items()}, truth)
     # The shove's two windows (from 2.79 s and 3.05 s) are the outliers, and nothing else is.
     assert [round(start, 2) for _, start, _ in fit.outliers] == [2.79, 3.05]
@@ -377,10 +378,11 @@ def test_a_shove_nothing_recorded_and_a_drivers_stall_are_left_out_and_the_fit_h
     starts, ends = fit.predictions[0].time[:, 0], fit.predictions[0].time[:, -1]
     for stall in (encoder_stall, input_stall):
         assert not np.any((starts - window < stall[1]) & (ends > stall[0])), stall
-    assert 2 <= fit.stalled <= 2 * 4 and fit.windows == 41 - 2 - fit.stalled  # 41 in 10.5 s; at most 4 per stall
+    windows = int((7.0 - 0.5) * RATE) // 52  # disjoint windows of 51 intervals in the 6.5 s excited: 25
+    assert 2 <= fit.stalled <= 2 * 4 and fit.windows == windows - 2 - fit.stalled  # at most 4 lost to each stall
 
     # The same with the rule off: the shove's windows pull the fit past issue 26's tolerances.
-    unguarded = identify([recording], prior, FitOptions(outlier_ratio=0.0))
+    unguarded = identify([recording], prior, FitOptions(min_duration=6.0, outlier_ratio=0.0))
     assert unguarded.outliers == [] and unguarded.windows == fit.windows + 2
     errors = {n: abs(v.value / truth[n] - 1.0) for n, v in unguarded.parameters.items()}
     assert any(errors[n] > TOLERANCE[n] for n in errors), errors

@@ -29,7 +29,8 @@ active-set QP solver for small problems, ``daqp``), with the box as simple bound
 
 Why not qpmpc (upkie's): its costs are scalar weights on ‖x‖² and ‖u‖², and this problem needs the LQR's
 diagonal Q and the full Riccati P as the terminal cost; building the condensed QP is the few lines of
-:class:`CondensedQp`.
+:class:`CondensedQp`. Where the unconstrained minimum −H⁻¹F z₀ is inside the box it is the QP's solution,
+and DAQP is not called: near upright, most samples.
 
 V_lag is not measured: the controller propagates it from the voltages it applied, over the time between
 the states it answered (:meth:`VoltageMpc.advance`). The output is the torque the planned voltage gives
@@ -112,6 +113,7 @@ class CondensedQp:
         self.H = 2.0 * (Gamma.T @ weights @ Gamma + r * np.eye(steps))
         self.H = 0.5 * (self.H + self.H.T)
         self.F = 2.0 * Gamma.T @ weights @ Phi
+        self.unconstrained = -np.linalg.solve(self.H, self.F)  # U = this @ z₀ where no bound is active
         self.steps = steps
 
 
@@ -186,8 +188,12 @@ class VoltageMpc:
         """:class:`MpcStep` for state x = [φ, θ, φ̇, θ̇] at the current lag state; holds its V_0."""
         z = np.append(np.asarray(state, dtype=float), self.lag_voltage)
         started = time.perf_counter()
-        plan, _, flag, info = daqp.solve(self.qp.H, self.qp.F @ z, self._no_rows, self.bounds, -self.bounds,
-                                         time_limit=self.time_limit)
+        plan = self.qp.unconstrained @ z
+        if np.all(np.abs(plan) <= self.bounds):  # the unconstrained minimum is inside the box: it is the QP's
+            flag, info = _DAQP_OPTIMAL[0], {'iterations': 0}
+        else:
+            plan, _, flag, info = daqp.solve(self.qp.H, self.qp.F @ z, self._no_rows, self.bounds, -self.bounds,
+                                             time_limit=self.time_limit)
         spent = time.perf_counter() - started
         if flag in _DAQP_OPTIMAL and np.isfinite(plan[0]):
             voltage, why = float(plan[0]), ''

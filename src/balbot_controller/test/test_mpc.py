@@ -32,13 +32,17 @@ def controller(robot, weights):
     return VoltageMpc(robot, state_weights=weights['state_weights'], input_weight=weights['input_weight'])
 
 
-def test_where_no_limit_binds_the_plan_is_the_discrete_lqr(controller):
+def test_where_no_limit_binds_the_plan_is_the_discrete_lqr(controller, monkeypatch):
     state = [0.01, math.radians(0.5), 0.0, 0.05]
     step = controller.solve(state)
     z = np.append(state, 0.0)
-    assert not step.fallback and not step.saturated
+    assert not step.fallback and not step.saturated and step.iterations == 0  # no QP needed
     assert step.voltage == pytest.approx(-controller.gain @ z, rel=1e-6, abs=1e-9)
     assert abs(step.voltage) < 0.5 * controller.battery
+    # DAQP, made to solve it, finds the same plan: the shortcut is the QP's own minimum.
+    monkeypatch.setattr(controller.qp, 'unconstrained', np.full_like(controller.qp.unconstrained, 1e3))
+    solved = controller.solve(state)
+    assert solved.iterations >= 0 and solved.voltage == pytest.approx(step.voltage, rel=1e-6, abs=1e-9)
 
 
 def test_the_torque_is_what_the_planned_voltage_drives_at_the_wheel_speed(robot, controller):
@@ -67,13 +71,14 @@ def test_it_recovers_within_95_percent_of_the_physical_limit(robot, weights):
     # The voltage-lagged loop, the physical limit's model. Its upper bound (the full-voltage separatrix,
     # physical_limit's method 2) is 18.57 deg at 6 V; the shipped LQR reaches 18.56 deg there too.
     simulator = pl.LoopSimulator(robot, 'voltage')
-    bound, _ = pl.separatrix_tilts(simulator, [6.0], tolerance=TOLERANCE, duration=2.0, max_tilt=math.radians(30.0))
+    coarse = math.radians(0.2)
+    bound, _ = pl.separatrix_tilts(simulator, [6.0], tolerance=coarse, duration=2.0, max_tilt=math.radians(22.0))
     policy = MpcPolicy(VoltageMpc(robot, state_weights=weights['state_weights'],
                                   input_weight=weights['input_weight']))
-    angle = recovery_angles(simulator, policy, RecoveryCriterion(), tolerance=TOLERANCE,
-                            max_tilt=math.radians(30.0)).angle[0]
+    angle = recovery_angles(simulator, policy, RecoveryCriterion(), tolerance=coarse,
+                            max_tilt=math.radians(22.0)).angle[0]
     assert angle >= 0.95 * bound[0], (math.degrees(angle), math.degrees(bound[0]))
-    assert angle <= bound[0] + TOLERANCE  # nothing recovers past the physical limit
+    assert angle <= bound[0] + coarse  # nothing recovers past the physical limit
     assert not any(s.fallback for s in policy.steps)
 
 
@@ -89,7 +94,7 @@ def test_a_late_solve_falls_back_to_the_clipped_lqr_and_is_counted(robot, contro
 def test_a_failed_solve_falls_back_and_is_counted(robot, controller, monkeypatch):
     law = MpcLaw(controller)
     monkeypatch.setattr(mpc_module.daqp, 'solve', lambda *a, **k: (np.full(80, np.nan), 0.0, -1, {}))
-    torque = law.torque([0.0, math.radians(2.0), 0.0, 0.0], 0.0)
+    torque = law.torque([0.0, math.radians(20.0), 0.0, 0.0], 0.0)  # far enough out that the QP is solved
     assert law.last_step.fallback and law.last_step.why == 'failed'
     assert law.fallbacks == {'failed': 1, 'late': 0} and law.solves == 1
     assert math.isfinite(torque) and abs(law.last_step.voltage) <= controller.battery

@@ -178,7 +178,7 @@ def test_command_rejects_bad_options():
 def test_the_robots_controller_alone_prints_its_angles_as_json(capsys):
     # Coarse (1 deg) for speed: test_mpc checks the MPC against the physical limit (18.57 deg at 6 V) finely.
     angles = roa.main(['--controller', 'mpc', '--lag-on', 'voltage', '--json', '--tolerance', '1.0',
-                       '--max-tilt', '24'])
+                       '--max-tilt', '21'])
     printed = json.loads(capsys.readouterr().out)
     assert printed == angles and printed['battery_voltage_v'] == 6.0 and printed['controller'] == 'mpc'
     assert 18.57 - 1.0 <= printed['recovery_deg'] <= 18.57, printed
