@@ -1,8 +1,8 @@
 """mpc_node against lqr_node in the loop at 200 Hz: solve time and CPU per sample (issue 27).
 
-    ./balbot run python bench/bench_mpc.py [--runs 3] [--out bench/results/mpc.json]
+    ./balbot run python bench/bench_mpc.py [--runs 3] [--tilt-deg 5] [--out bench/results/mpc.json]
 
-Runs the main job (``twin_demo``: the twin from 5° and its push) ``--runs`` times with
+Runs the main job (``twin_demo``: the twin from ``--tilt-deg``, 5° by default, and its push) ``--runs`` times with
 ``--controller lqr`` and as many with ``--controller mpc``, alternating, each a fresh graph. From each:
 
 * the controller process's CPU time over the free run (``/proc``, user + system, all threads), as
@@ -43,8 +43,9 @@ def last_values(bag, node):
     return {}
 
 
-def one_run(controller, output):
-    command = [sys.executable, '-m', 'balbot_bringup.twin_demo', '--controller', controller, '--output', str(output)]
+def one_run(controller, output, tilt):
+    command = [sys.executable, '-m', 'balbot_bringup.twin_demo', '--controller', controller, '--output', str(output),
+               '--tilt-deg', str(tilt)]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     node, cores, log = f'{controller}_node', None, []
     for line in process.stdout:
@@ -84,6 +85,8 @@ def medians(runs):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=3)
+    parser.add_argument('--tilt-deg', type=float, default=5.0,
+                        help='start tilt; from 5 deg the plan never meets the battery, from 15 deg it does at first')
     parser.add_argument('--out', type=Path, default=Path(__file__).parent / 'results' / 'mpc.json')
     parser.add_argument('--bags', type=Path, default=Path('out') / time.strftime('bench_mpc_%Y%m%d_%H%M%S'))
     arguments = parser.parse_args(argv)
@@ -92,14 +95,15 @@ def main(argv=None):
     for index in range(arguments.runs):
         for controller in runs:
             output = arguments.bags / f'{controller}_{index}'
-            result = one_run(controller, output)
+            result = one_run(controller, output, arguments.tilt_deg)
             runs[controller].append({'bag': str(output), **result})
             print(f'{controller} {index + 1}: {result}', file=sys.stderr, flush=True)
     table = {controller: medians(results) for controller, results in runs.items()}
     ratio = {key: round(table['mpc'][key] / table['lqr'][key], 2)
              for key in ('cpu_us_per_sample', 'controller_p50_ms', 'controller_p99_ms')
              if table['mpc'].get(key) and table['lqr'].get(key)}
-    results = {'machine': machine_description(), 'medians': table, 'ratio_mpc_to_lqr': ratio, 'runs': runs}
+    results = {'machine': machine_description(), 'tilt_deg': arguments.tilt_deg, 'medians': table,
+               'ratio_mpc_to_lqr': ratio, 'runs': runs}
     arguments.out.parent.mkdir(parents=True, exist_ok=True)
     arguments.out.write_text(json.dumps(results, indent=2) + '\n')
     print(json.dumps({'medians': table, 'ratio_mpc_to_lqr': ratio}, indent=2))
