@@ -5,7 +5,10 @@ Run ``robustness`` (installed) or ``python -m balbot_controller.robustness``;
 
 The controller is the shipped one, designed once on the nominal parameter
 set exactly as lqr_node designs it (LQR on the linearised nominal model,
-:func:`shipped_gain`); the plant is each of N parameter sets drawn from the
+:func:`shipped_gain`), or with ``--controller mpc`` mpc_node's plan within
+the nominal battery (:class:`balbot_controller.mpc.VoltageMpc` on the nominal
+set with the same weights, one copy per simulated robot, solved in Python:
+about 40 times slower than the LQR's stacked rows); the plant is each of N parameter sets drawn from the
 tolerances (:mod:`balbot_controller.tolerances`). Every drawn robot starts
 at rest from each tilt, [0, θ0, 0, 0], and runs the closed loop of
 :class:`balbot_model.batch_sim.BatchSimulator` with the motors' limits and
@@ -40,6 +43,7 @@ import numpy as np
 import scipy.stats
 
 from balbot_controller.lqr_design import WeightError, shipped_gain
+from balbot_controller.mpc import MpcPolicy, VoltageMpc
 from balbot_controller.recovery import OUTCOME_NAMES, RECOVERED, RecoveryCriterion
 from balbot_controller.stacked_sim import simulate_robots
 from balbot_controller.tolerances import ToleranceError, load_tolerances, shipped_tolerances_path
@@ -159,7 +163,7 @@ class StudyResult:
 
 def build_spec(parameter_set=DEFAULT_PARAMETER_SET, tolerances=None, samples=DEFAULT_SAMPLES,
                tilts_deg=DEFAULT_TILTS_DEG, seed=0, criterion=None, physics_step=DEFAULT_PHYSICS_STEP,
-               weights='robot-file', gain=None):
+               weights='robot-file', gain=None, controller='lqr'):
     """A :class:`StudySpec` from user-level settings; refuses bad tolerances with ToleranceError.
 
     :param parameter_set: shipped name or YAML path of the nominal set.
@@ -169,7 +173,10 @@ def build_spec(parameter_set=DEFAULT_PARAMETER_SET, tolerances=None, samples=DEF
     :param criterion: RecoveryCriterion (default: recovery's 1°, 5 s, 1 s).
     :param weights: see :func:`shipped_gain`.
     :param gain: a K to use instead of the shipped design (tests), shape (4,).
+    :param controller: ``'lqr'`` (K) or ``'mpc'`` (mpc_node's plan, with the weights K was designed with).
     """
+    if controller not in ('lqr', 'mpc'):
+        raise ValueError(f"controller must be 'lqr' or 'mpc', got {controller!r}")
     path, document = params.load_document(parameter_set)
     nominal = params.from_dict(document, source=str(path))
     if tolerances is None or isinstance(tolerances, (str, os.PathLike)):
@@ -183,7 +190,7 @@ def build_spec(parameter_set=DEFAULT_PARAMETER_SET, tolerances=None, samples=DEF
     return StudySpec(nominal_document=document, nominal_source=str(path), tolerances=tolerances,
                      gain=tuple(float(k) for k in gain), weights=weight_info, tilts=tilts,
                      criterion=criterion or RecoveryCriterion(), seed=int(seed), samples=int(samples),
-                     physics_step=float(physics_step), nominal_name=nominal.name)
+                     physics_step=float(physics_step), controller=controller, nominal_name=nominal.name)
 
 
 def run_chunk(spec, start, stop):
@@ -197,8 +204,19 @@ def run_chunk(spec, start, stop):
               for i, row in enumerate(drawn)]
     values = np.array([spec.tolerances.si_values(robot) for robot in robots], dtype=float).reshape(
         len(robots), len(spec.tolerances.entries))
-    outcomes = simulate_robots(robots, np.asarray(spec.gain), spec.tilts, spec.criterion, spec.physics_step)
+    outcomes = simulate_robots(robots, controller_law(spec), spec.tilts, spec.criterion, spec.physics_step)
     return ChunkResult(start, stop, values, outcomes, time.perf_counter() - started)
+
+
+def controller_law(spec):
+    """K for the LQR, or a fresh :class:`MpcPolicy` designed on the nominal set for the MPC."""
+    if spec.controller == 'lqr':
+        return np.asarray(spec.gain)
+    if 'state_weights' not in spec.weights:
+        raise ValueError('--controller mpc needs weights, not a given gain')
+    nominal = params.from_dict(spec.nominal_document, source=spec.nominal_source)
+    return MpcPolicy(VoltageMpc(nominal, state_weights=spec.weights['state_weights'],
+                                input_weight=spec.weights['input_weight']))
 
 
 def default_chunk_samples(tilt_count, samples, workers=1):
@@ -470,7 +488,7 @@ def _positive(kind):
 def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--controller', default='lqr', choices=('lqr', 'mpc'),
-                        help='the controller under test (lqr: the shipped LQR; mpc: not available yet)')
+                        help="the controller under test (lqr: the shipped LQR; mpc: mpc_node's plan, ~40x slower)")
     parser.add_argument('--parameter-set', default=DEFAULT_PARAMETER_SET, help='nominal set: shipped name or path')
     parser.add_argument('--tolerances', help='tolerances YAML (default: the shipped '
                         'parameter_sets/tolerances/mr_struggles_v1_1_tolerances.yaml)')
@@ -512,12 +530,10 @@ def _refuse(message):
 
 def main(argv=None):
     args = parse_args(argv)
-    if args.controller == 'mpc':
-        return _refuse('--controller mpc: not available yet')
     try:
         criterion = RecoveryCriterion(band=math.radians(args.band), horizon=args.horizon, dwell=args.dwell)
         spec = build_spec(args.parameter_set, args.tolerances, args.samples, args.tilts, args.seed, criterion,
-                          args.physics_step, args.weights)
+                          args.physics_step, args.weights, controller=args.controller)
     except (ToleranceError, params.ParameterError, WeightError, ValueError) as error:
         return _refuse(' '.join(str(error).split()))
     if spec.tolerances.parameter_set not in (None, spec.nominal_name):

@@ -115,7 +115,8 @@ def simulate_robots(robots, gain, tilts, criterion, physics_step=DEFAULT_PHYSICS
     Motor limits and the actuator lag on; each robot at its own battery voltage.
 
     :param robots: drawn :class:`~balbot_model.params.RobotParameters`, n of them.
-    :param gain: K for u = −Kx, shape (4,), the same for every robot.
+    :param gain: K for u = −Kx, shape (4,), the same for every robot; or a policy of
+        :meth:`BatchSimulator.run` (one row per robot and tilt: :class:`balbot_controller.mpc.MpcPolicy`).
     :param tilts: start tilts θ0 [rad], T of them.
     :param criterion: :class:`~balbot_controller.recovery.RecoveryCriterion`.
     :param physics_step: largest RK4 step [s].

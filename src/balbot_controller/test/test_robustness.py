@@ -196,10 +196,27 @@ def test_bad_tolerances_are_refused_in_one_line(entry, expected, tmp_path, capsy
     assert expected in captured.err
 
 
-def test_mpc_is_refused_in_one_line(capsys):
-    assert rb.main(['--controller', 'mpc']) == 2
-    captured = capsys.readouterr()
-    assert captured.err == 'robustness: error: --controller mpc: not available yet\n'
+def test_the_mpc_study_is_each_robots_own_run_and_does_not_depend_on_the_chunks():
+    # Four drawn robots at 15 and 20 deg: stacked, the MPC's rows give what each robot's BatchSimulator run
+    # with a fresh mpc_node plan gives, in one chunk or in two.
+    spec = rb.build_spec(NOMINAL, None, 4, (15.0, 20.0), 3, QUICK, COARSE_STEP, controller='mpc')
+    whole = rb.run_chunk(spec, 0, 4)
+    halves = [rb.run_chunk(spec, 0, 2), rb.run_chunk(spec, 2, 4)]
+    assert np.array_equal(whole.outcomes, np.concatenate([h.outcomes for h in halves]))
+    robots = [spec.tolerances.robot(spec.nominal_document, row) for row in spec.tolerances.draw(3, 0, 4)]
+    alone = stacked_sim.simulate_robots(robots, rb.controller_law(spec), spec.tilts, QUICK, COARSE_STEP,
+                                        stacked=False)
+    assert np.array_equal(whole.outcomes, alone)
+    lqr = rb.run_chunk(replace(spec, controller='lqr'), 0, 4)
+    assert whole.outcomes.shape == lqr.outcomes.shape == (4, 2)
+
+
+def test_the_mpc_needs_weights_and_an_unknown_controller_is_refused():
+    with pytest.raises(ValueError, match="controller must be 'lqr' or 'mpc'"):
+        rb.build_spec(NOMINAL, None, 2, controller='pid')
+    spec = rb.build_spec(NOMINAL, None, 2, gain=[0.0, -1.0, 0.0, -0.1], controller='mpc')
+    with pytest.raises(ValueError, match='needs weights, not a given gain'):
+        rb.controller_law(spec)
 
 
 def test_zero_width_tolerances_recover_exactly_up_to_the_nominal_recovery_angle(nominal_document, nominal,
