@@ -220,6 +220,7 @@ class MpcPolicy:
         self.template = controller
         self.rows = []
         self.steps = []
+        self.first = True  # the next call is a run's first instant: no lag to advance yet
 
     def reset(self, count):
         self.template.reset()

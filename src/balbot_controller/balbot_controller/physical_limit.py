@@ -83,7 +83,7 @@ import numpy as np
 from balbot_controller.lqr_design import shipped_gain
 from balbot_controller.recovery import RECOVERED, RecoveryCriterion, recovery_angles, tilt_starts
 from balbot_model import params
-from balbot_model.batch_sim import DEFAULT_FALL_ANGLE, BatchResult, BatchSimulator
+from balbot_model.batch_sim import DEFAULT_FALL_ANGLE, BatchResult, BatchSimulator, feedback_law
 from balbot_model.dynamics import PHI, PHI_DOT, THETA, THETA_DOT, WheeledPendulum
 from balbot_model.motor import GearedMotor
 
@@ -307,11 +307,7 @@ class LoopSimulator:
         if state.ndim != 2 or state.shape[-1] != 4:
             raise ValueError(f'initial_states must have shape (N, 4), got {state.shape}')
         count = state.shape[0]
-        policy = gains if callable(gains) else None
-        if policy is None:
-            gains = np.broadcast_to(np.asarray(gains, dtype=float), (count, 4))
-        else:
-            policy.reset(count)
+        law = feedback_law(gains, count)
         battery = self.robot.drive.battery_voltage if battery_voltage is None else battery_voltage
         battery = np.broadcast_to(np.asarray(battery, dtype=float), (count,))
         lag = np.zeros(count) if initial_lag is None else np.array(np.broadcast_to(initial_lag, (count,)), dtype=float)
@@ -329,13 +325,9 @@ class LoopSimulator:
         for k in range(samples):
             planned = np.isfinite(plan[:, k]) if k < plan.shape[1] else np.zeros(count, dtype=bool)
             reference = np.where(planned | planned_before, state[:, PHI], reference)
-            if policy is None:
-                error = state.copy()
-                error[:, PHI] -= reference
-                torque = -np.einsum('ij,ij->i', gains, error)
-            else:
-                torque = policy(state, fallen)
-            held, limited = self.command(state, torque, battery)
+            error = state.copy()
+            error[:, PHI] -= reference  # 0 unless a plan handed over (no plan with a policy)
+            held, limited = self.command(state, law(error, fallen), battery)
             if planned.any():
                 held = np.where(planned, plan[:, k] if k < plan.shape[1] else 0.0, held)
             commanded[k] = held

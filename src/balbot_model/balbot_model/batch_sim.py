@@ -48,6 +48,19 @@ DEFAULT_PHYSICS_STEP = 1e-3
 DEFAULT_FALL_ANGLE = math.pi / 2
 
 
+def feedback_law(gains, count):
+    """``law(states, fallen)`` → commands (count,) for a run of ``count`` robots.
+
+    :param gains: K for u = −K x, shape (4,) or (count, 4); or a policy, an object with
+        ``reset(count)`` (called here: a run begins) and ``__call__(states, fallen)``.
+    """
+    if callable(gains):
+        gains.reset(count)
+        return gains
+    gains = np.broadcast_to(np.asarray(gains, dtype=float), (count, 4))
+    return lambda states, fallen: -np.einsum('ij,ij->i', gains, states)
+
+
 @dataclass(frozen=True)
 class BatchResult:
     """Trajectories of one :meth:`BatchSimulator.run`, sampled at the control instants.
@@ -142,11 +155,7 @@ class BatchSimulator:
         if state.shape[-1] != 4 or state.ndim != 2:
             raise ValueError(f'initial_states must have shape (N, 4), got {state.shape}')
         count = state.shape[0]
-        policy = gains if callable(gains) else None
-        if policy is None:
-            gains = np.broadcast_to(np.asarray(gains, dtype=float), (count, 4))
-        else:
-            policy.reset(count)
+        law = feedback_law(gains, count)
         voltage = self.drive.battery_voltage if battery_voltage is None else np.asarray(battery_voltage, float)
         samples = self.samples_for(duration)
 
@@ -159,7 +168,7 @@ class BatchSimulator:
         lagged = np.zeros(count)
         pending = deque(np.zeros(count) for _ in range(self.delay_samples))
         for k in range(samples):
-            command = -np.einsum('ij,ij->i', gains, state) if policy is None else policy(state, fallen)
+            command = law(state, fallen)
             commanded[k] = command
             pending.append(command)
             held = pending.popleft()
