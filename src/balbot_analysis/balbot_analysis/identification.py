@@ -556,7 +556,8 @@ def identify(recordings, robot, options=FitOptions()):
         if not found:
             break
         outliers += [(w.recording.name, float(w.time[i, 0]), ratio) for w, i, ratio in found]
-        windows = [w.without([i for m, i, _ in found if m is w]) for w in problem.windows]
+        dropped = {id(w): [i for m, i, _ in found if m is w] for w in windows}
+        windows = [w.without(dropped[id(w)]) if dropped[id(w)] else w for w in windows]  # each keeps its stalled count
     result.outliers = sorted(outliers, key=lambda o: (o[0], o[1]))
     result.stalled = sum(w.stalled for w in windows)
     result.evaluations = evaluations
