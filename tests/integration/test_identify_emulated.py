@@ -9,6 +9,7 @@ run made it fall, once in six), and a test must not hang on the host's stalls.
 """
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -49,12 +50,35 @@ BOUNDS = {'com_height': 0.10, 'body_inertia': 0.10, 'torque_per_volt': 0.10, 're
           'rolling_damping': 0.30, 'actuator_time_constant': 0.35}
 
 
-def test_the_emulated_robot_is_identified_from_one_excited_run_and_a_wrong_prior(tmp_path):
-    bag = tmp_path / 'bag'
-    run = subprocess.run(
+def excited_run(bag):
+    return subprocess.run(
         [sys.executable, '-m', 'balbot_bringup.twin_demo', '--emulated-robot', '--excitation',
          '--excitation-duration', str(EXCITATION), '--output', str(bag)],
         capture_output=True, text=True, timeout=300)
+
+
+def emulator_overruns(bag):
+    """The emulated robot's own count of host stalls over 0.1 s in which it skipped physics (its last diagnostics)."""
+    from balbot_analysis.bag_io import read_bag
+    from balbot_model import interface
+
+    topic = read_bag(bag, topics=[f'/{interface.TOPIC_DIAGNOSTICS}']).topic(interface.TOPIC_DIAGNOSTICS, '/')
+    counts = [int(v.value) for m in (topic.messages if topic is not None else []) for status in m.status
+              if status.name.startswith('emulator_node') for v in status.values if v.key == 'physics_overruns']
+    return max(counts, default=0)
+
+
+def test_the_emulated_robot_is_identified_from_one_excited_run_and_a_wrong_prior(tmp_path):
+    bag = tmp_path / 'bag'
+    run = excited_run(bag)
+    # This test is about identification, not about balancing through the host's stalls. On this 2-core host
+    # the emulator is stopped for over 0.1 s (its physics skipped) 1-4 times in most 40 s runs, and the robot
+    # fell of it in 1 of 8 runs on 2026-12-20: a fall with such a stall is recorded once more, and said.
+    # A fall without one, or two in a row, fails the test.
+    if run.returncode != 0 and emulator_overruns(bag) > 0:
+        print(f're-recording: the emulator skipped physics {emulator_overruns(bag)} time(s) in the first run')
+        shutil.rmtree(bag, ignore_errors=True)
+        run = excited_run(bag)
     assert run.returncode == 0, f'the excited run did not balance:\n{run.stdout[-2000:]}\n{run.stderr[-2000:]}'
     fit = subprocess.run(
         [sys.executable, '-m', 'balbot_analysis.identify', str(bag), '--parameter-set', PRIOR,
